@@ -1,0 +1,37 @@
+"""momba: multi-objective reinforcement learning for continuous control.
+
+Importing :mod:`momba` registers the paper's seven MuJoCo tasks with Gymnasium
+(``momba/Ant-v4``, ``momba/HalfCheetah-v4``, ``momba/Hopper-v4``,
+``momba/Hopper-v3``, ``momba/Swimmer-v4``, ``momba/Walker2d-v4``,
+``momba/Humanoid-v4``). The training API (:func:`momba.train`,
+:class:`momba.Config`) is imported lazily so that using only the environments
+or the evaluation metrics does not pay JAX's start-up cost.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from momba import envs  # noqa: F401  (registers the environments)
+
+__version__ = "0.1.0"
+
+_LAZY = {
+    "train": ("momba.training.loop", "train"),
+    "resume": ("momba.training.loop", "resume"),
+    "Config": ("momba.config", "Config"),
+    "presets": ("momba.config", "presets"),
+    "preset": ("momba.config", "preset"),
+}
+
+__all__ = ["__version__", "envs", *_LAZY]
+
+
+def __getattr__(name: str) -> Any:
+    """Import the training API on first use."""
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'momba' has no attribute {name!r}")

@@ -1,0 +1,26 @@
+"""Evaluation protocol of SPEC §4: preferences, the batched front evaluator, metrics."""
+
+from momba.evaluation.evaluator import FrontEvaluation, Policy, evaluate_front
+from momba.evaluation.metrics import (
+    cardinality,
+    expected_utility,
+    front_metrics,
+    hypervolume,
+    pareto_front,
+    sparsity,
+)
+from momba.evaluation.preferences import equally_spaced_preferences, validate_preferences
+
+__all__ = [
+    "FrontEvaluation",
+    "Policy",
+    "cardinality",
+    "equally_spaced_preferences",
+    "evaluate_front",
+    "expected_utility",
+    "front_metrics",
+    "hypervolume",
+    "pareto_front",
+    "sparsity",
+    "validate_preferences",
+]

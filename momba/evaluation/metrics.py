@@ -1,0 +1,134 @@
+"""Multi-objective metrics over a set of vector returns (SPEC §4).
+
+Convention: every objective is **maximised**. ``points`` is always an array of
+shape ``(m, d)``: one row per policy (or per preference), one column per
+objective. Dominance: ``u`` dominates ``v`` when ``u >= v`` everywhere and
+``u > v`` somewhere. Hypervolume and the non-dominated filter come from
+moocore, a maintained exact implementation.
+"""
+
+from __future__ import annotations
+
+import moocore
+import numpy as np
+
+
+def _as_points(points: np.ndarray | list, what: str = "points") -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] < 1:
+        raise ValueError(
+            f"{what} of shape {p.shape} is invalid; "
+            "allowed: a 2-D array (num_points, num_objectives)"
+        )
+    if p.shape[0] == 0:
+        raise ValueError(f"{what} is empty; allowed: at least one point")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{what} contains NaN or infinite values; allowed: finite numbers")
+    return p
+
+
+def pareto_front(points: np.ndarray | list) -> np.ndarray:
+    """Return the non-dominated points, duplicates removed, sorted lexicographically.
+
+    Args:
+        points: ``(m, d)`` vector returns, maximised.
+
+    Returns:
+        ``(k, d)`` float64 array with ``1 <= k <= m``.
+    """
+    p = _as_points(points)
+    front = p[moocore.is_nondominated(p, maximise=True, keep_weakly=False)]
+    return np.unique(front, axis=0)
+
+
+def hypervolume(points: np.ndarray | list, ref_point: np.ndarray | list) -> float:
+    """Hypervolume dominated by ``points`` and bounded below by ``ref_point``.
+
+    Points that do not strictly dominate the reference point add nothing
+    (so a front entirely below the reference point has hypervolume 0).
+
+    Args:
+        points: ``(m, d)`` vector returns, maximised.
+        ref_point: ``(d,)`` reference point (the paper uses ``0_d``).
+
+    Returns:
+        The hypervolume, in the product of the objectives' units.
+    """
+    p = _as_points(points)
+    ref = np.asarray(ref_point, dtype=np.float64)
+    if ref.shape != (p.shape[1],):
+        raise ValueError(
+            f"reference point of shape {ref.shape} is invalid; allowed: shape ({p.shape[1]},) "
+            "to match the points' number of objectives"
+        )
+    return float(moocore.hypervolume(p, ref=ref, maximise=True))
+
+
+def expected_utility(points: np.ndarray | list, preferences: np.ndarray | list) -> float:
+    """Expected utility metric: mean over preferences of ``max_j ωᵀ v_j``.
+
+    With non-negative preferences the maximum over all points equals the
+    maximum over their Pareto front.
+
+    Args:
+        points: ``(m, d)`` vector returns.
+        preferences: ``(n, d)`` preferences on the simplex.
+
+    Returns:
+        The mean linear utility, in the objectives' units.
+    """
+    from momba.evaluation.preferences import validate_preferences
+
+    p = _as_points(points)
+    w = validate_preferences(preferences, p.shape[1])
+    return float(np.mean(np.max(w @ p.T, axis=1)))
+
+
+def sparsity(points: np.ndarray | list) -> float:
+    """PGMORL's sparsity of the Pareto front of ``points`` (lower is denser).
+
+    ``S = 1/(|P|-1) Σ_j Σ_i (P̃_j(i) - P̃_j(i+1))²`` where ``P`` is the
+    non-dominated set and ``P̃_j`` its ``j``-th objective sorted. A front of one
+    point has sparsity 0.
+
+    Args:
+        points: ``(m, d)`` vector returns.
+
+    Returns:
+        Sparsity, in squared objective units.
+    """
+    front = pareto_front(points)
+    if len(front) < 2:
+        return 0.0
+    gaps = np.diff(np.sort(front, axis=0), axis=0)
+    return float(np.sum(gaps**2) / (len(front) - 1))
+
+
+def cardinality(points: np.ndarray | list) -> int:
+    """Number of distinct non-dominated points."""
+    return int(len(pareto_front(points)))
+
+
+def front_metrics(
+    points: np.ndarray | list,
+    preferences: np.ndarray | list,
+    ref_point: np.ndarray | list | None = None,
+) -> dict[str, float]:
+    """All of SPEC §4's metrics at once.
+
+    Args:
+        points: ``(m, d)`` vector returns (one per evaluation preference).
+        preferences: ``(n, d)`` preferences used for the expected utility.
+        ref_point: ``(d,)`` hypervolume reference; defaults to ``0_d``.
+
+    Returns:
+        ``{"hv", "eum", "sparsity", "cardinality"}``.
+    """
+    p = _as_points(points)
+    ref = np.zeros(p.shape[1]) if ref_point is None else ref_point
+    return {
+        "hv": hypervolume(p, ref),
+        "eum": expected_utility(p, preferences),
+        "sparsity": sparsity(p),
+        "cardinality": cardinality(p),
+    }

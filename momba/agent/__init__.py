@@ -1,0 +1,6 @@
+"""The Momba agent: state pytree, pure update, replay buffer, running statistics."""
+
+from momba.agent.agent import Agent, AgentState, Batch, compiled
+from momba.agent.buffer import ReplayBuffer
+
+__all__ = ["Agent", "AgentState", "Batch", "ReplayBuffer", "compiled"]

@@ -1,0 +1,410 @@
+"""The Momba agent: state pytree and pure update functions (SPEC §2).
+
+:class:`Agent` holds only static information (dimensions, config, Flax
+modules); everything that changes lives in the :class:`AgentState` pytree
+(parameters, optimiser states, target parameters, running statistics, PRNG
+key). Every function is pure, ``(state, ...) -> (state, ...)``, so it can be
+jitted once and ``vmap``-ed over seeds.
+
+Read :meth:`Agent.update` top to bottom for one gradient step:
+critic (categorical or MSE, scalar or vector) → actor → temperature →
+re-projection of hyperspherical weights → Polyak target update.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from momba.agent.categorical import expectation, project, support
+from momba.agent.distributions import sample_tanh_normal
+from momba.agent.normalisers import (
+    ObsNormState,
+    RewardScaleState,
+    normalize_obs,
+    scale_rewards,
+    update_obs_norm,
+    update_reward_scale,
+)
+from momba.config import AgentConfig
+from momba.networks import Actor, CriticEnsemble, project_weights
+
+Params = Any
+
+
+@struct.dataclass
+class AgentState:
+    """Everything about the agent that changes during training, as one pytree."""
+
+    actor: Params
+    critic: Params  # stacked over the critic ensemble (leading axis num_critics)
+    target_critic: Params
+    log_alpha: jax.Array  # scalar
+    actor_opt: optax.OptState
+    critic_opt: optax.OptState
+    alpha_opt: optax.OptState
+    obs_stats: ObsNormState
+    reward_stats: RewardScaleState
+    key: jax.Array
+    updates: jax.Array  # scalar int32: gradient updates done
+
+
+class Batch(NamedTuple):
+    """Raw transitions as stored in the replay buffer; leading axis = batch ``B``.
+
+    ``obs``/``next_obs``: ``(B, obs_dim)``; ``action``: ``(B, |A|)`` in env bounds;
+    ``reward``: ``(B, d)`` raw vector; ``terminated``: ``(B,)`` float 0/1;
+    ``preference``: ``(B, d)``.
+    """
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    next_obs: jax.Array
+    terminated: jax.Array
+    preference: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class Agent:
+    """Static description of a Momba agent for one environment.
+
+    Args:
+        config: the agent's hyperparameters.
+        obs_dim: observation size.
+        action_low: ``(|A|,)`` lower action bounds of the environment.
+        action_high: ``(|A|,)`` upper action bounds.
+        reward_dim: number of objectives ``d``.
+    """
+
+    config: AgentConfig
+    obs_dim: int
+    action_low: tuple[float, ...]
+    action_high: tuple[float, ...]
+    reward_dim: int
+
+    # ------------------------------------------------------------------ pieces
+    @property
+    def action_dim(self) -> int:
+        """``|A|``."""
+        return len(self.action_low)
+
+    @functools.cached_property
+    def actor_net(self) -> Actor:
+        """The actor module."""
+        c = self.config
+        return Actor(
+            self.action_dim,
+            c.actor.width,
+            c.actor.blocks,
+            c.architecture,
+            c.feature_norm,
+            c.c_shift,
+        )
+
+    @functools.cached_property
+    def critic_net(self) -> CriticEnsemble:
+        """The critic ensemble module."""
+        c = self.config
+        if c.critic_loss == "ce":
+            shape = (
+                (c.num_atoms,) if c.critic_output == "scalar" else (self.reward_dim, c.num_atoms)
+            )
+        else:
+            shape = (1,) if c.critic_output == "scalar" else (self.reward_dim,)
+        return CriticEnsemble(
+            c.num_critics,
+            shape,
+            c.critic.width,
+            c.critic.blocks,
+            c.architecture,
+            c.feature_norm,
+            c.c_shift,
+        )
+
+    @functools.cached_property
+    def atoms(self) -> jax.Array:
+        """The categorical support ``(num_atoms,)``."""
+        c = self.config
+        return support(c.v_min, c.v_max, c.num_atoms)
+
+    @property
+    def target_entropy(self) -> float:
+        """``H̄``; default ``−|A|``."""
+        t = self.config.target_entropy
+        return -float(self.action_dim) if t is None else float(t)
+
+    def _optimizer(self, lr: float) -> optax.GradientTransformation:
+        return optax.adam(lr, b1=0.9, b2=0.999, eps=1e-8)
+
+    # ------------------------------------------------------------- creation
+    def init(self, seed: int) -> AgentState:
+        """A fresh agent state for ``seed`` (weights projected once at init)."""
+        key = jax.random.PRNGKey(seed)
+        key, k_actor, k_critic = jax.random.split(key, 3)
+        d, a = self.reward_dim, self.action_dim
+        actor = self.actor_net.init(k_actor, jnp.zeros((1, self.obs_dim + d), jnp.float32))
+        critic = self.critic_net.init(k_critic, jnp.zeros((1, self.obs_dim + a + d), jnp.float32))
+        if self.config.weight_norm:
+            actor, critic = project_weights(actor), project_weights(critic)
+        log_alpha = jnp.asarray(np.log(self.config.alpha_init), jnp.float32)
+        c = self.config
+        state = AgentState(
+            actor=actor,
+            critic=critic,
+            target_critic=critic,
+            log_alpha=log_alpha,
+            actor_opt=self._optimizer(c.actor_lr).init(actor),
+            critic_opt=self._optimizer(c.critic_lr).init(critic),
+            alpha_opt=self._optimizer(c.alpha_lr).init(log_alpha),
+            obs_stats=ObsNormState.create(self.obs_dim),
+            reward_stats=RewardScaleState.create(d),
+            key=key,
+            updates=jnp.zeros((), jnp.int32),
+        )
+        # Distinct buffers for every leaf (optax shares constants), so the state can be donated.
+        return jax.tree_util.tree_map(jnp.array, state)
+
+    def num_params(self, state: AgentState) -> dict[str, int]:
+        """Trainable parameter counts: actor, critics (all of them), temperature, total."""
+
+        def count(tree: Params) -> int:
+            return int(sum(np.size(x) for x in jax.tree_util.tree_leaves(tree)))
+
+        out = {"actor": count(state.actor), "critics": count(state.critic), "alpha": 1}
+        out["total"] = sum(out.values())
+        return out
+
+    # ------------------------------------------------------------- helpers
+    def _norm_obs(self, stats: ObsNormState, obs: jax.Array) -> jax.Array:
+        obs = obs.astype(jnp.float32)
+        return normalize_obs(stats, obs) if self.config.observation_norm else obs
+
+    def _to_unit(self, action: jax.Array) -> jax.Array:
+        """Env-bounded action → ``[-1, 1]``."""
+        low, high = jnp.asarray(self.action_low), jnp.asarray(self.action_high)
+        return 2.0 * (action - low) / (high - low) - 1.0
+
+    def _to_env(self, unit: jax.Array) -> jax.Array:
+        """``[-1, 1]`` action → env bounds."""
+        low, high = jnp.asarray(self.action_low), jnp.asarray(self.action_high)
+        return low + 0.5 * (unit + 1.0) * (high - low)
+
+    def _policy(self, actor: Params, x: jax.Array, pref: jax.Array, key: jax.Array):
+        """Sample ``(unit action, log π)`` for normalised observations ``x``."""
+        mean, log_std = self.actor_net.apply(actor, jnp.concatenate([x, pref], axis=-1))
+        return sample_tanh_normal(key, mean, log_std)
+
+    def _critic_out(self, critic: Params, x: jax.Array, unit_action: jax.Array, pref: jax.Array):
+        return self.critic_net.apply(critic, jnp.concatenate([x, unit_action, pref], axis=-1))
+
+    def q_values(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
+        """Scalarised expected values ``(num_critics, B)`` from critic outputs.
+
+        ``pref`` is ``(B, d)``. Categorical outputs use ``E[Z] = Σ softmax·z``;
+        vector outputs are scalarised with ``ωᵀ``.
+        """
+        c = self.config
+        if c.critic_loss == "ce":
+            values = expectation(outputs, self.atoms)  # (N, B) or (N, B, d)
+        else:
+            values = outputs[..., 0] if c.critic_output == "scalar" else outputs
+        if c.critic_output == "vector":
+            values = jnp.sum(values * pref, axis=-1)
+        return values
+
+    # --------------------------------------------------------------- acting
+    def act(self, state: AgentState, obs: jax.Array, pref: jax.Array) -> jax.Array:
+        """Deterministic action ``tanh(mean)`` in env bounds; statistics are frozen.
+
+        Args:
+            state: agent state.
+            obs: ``(B, obs_dim)`` raw observations.
+            pref: ``(B, d)`` preferences.
+
+        Returns:
+            ``(B, |A|)`` actions.
+        """
+        x = self._norm_obs(state.obs_stats, obs)
+        mean, _ = self.actor_net.apply(
+            state.actor, jnp.concatenate([x, pref.astype(jnp.float32)], axis=-1)
+        )
+        return self._to_env(jnp.tanh(mean))
+
+    def explore(
+        self, state: AgentState, obs: jax.Array, pref: jax.Array, random: bool
+    ) -> tuple[AgentState, jax.Array]:
+        """Training-time action for one observation; updates the observation statistics.
+
+        The statistics take in ``obs`` first (it is the observation acted on), then
+        the action is either uniform in the bounds (``random``, the first
+        ``learning_starts`` steps) or sampled from the tanh-Gaussian policy.
+
+        Args:
+            state: agent state.
+            obs: ``(obs_dim,)`` raw observation.
+            pref: ``(d,)`` preference of the current episode.
+            random: uniform random action instead of the policy.
+
+        Returns:
+            ``(state, action (|A|,) in env bounds)``.
+        """
+        obs_stats = update_obs_norm(state.obs_stats, obs)
+        key, sub = jax.random.split(state.key)
+        if random:
+            unit = jax.random.uniform(sub, (self.action_dim,), jnp.float32, -1.0, 1.0)
+        else:
+            x = self._norm_obs(obs_stats, obs)
+            unit, _ = self._policy(state.actor, x, pref.astype(jnp.float32), sub)
+        state = state.replace(obs_stats=obs_stats, key=key)
+        return state, self._to_env(unit)
+
+    def observe_reward(self, state: AgentState, reward: jax.Array, done: jax.Array) -> AgentState:
+        """Update the reward-scale statistics with one step's raw reward ``(d,)``."""
+        stats = update_reward_scale(state.reward_stats, reward, done, self.config.gamma)
+        return state.replace(reward_stats=stats)
+
+    # -------------------------------------------------------------- learning
+    def critic_target(
+        self, state: AgentState, batch: Batch, key: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
+        """Training target of the critics and the scaled scalarised reward.
+
+        Returns ``(target, rho)``: for ``ce`` the projected target distribution,
+        ``(B, n)`` (scalar) or ``(B, d, n)`` (vector); for ``mse`` the target value,
+        ``(B,)`` or ``(B, d)``. ``rho = ωᵀ r̃`` is ``(B,)``.
+        """
+        c = self.config
+        pref = batch.preference
+        r_scaled = scale_rewards(state.reward_stats, batch.reward, c.reward_scale)  # (B, d)
+        rho = jnp.sum(pref * r_scaled, axis=-1)  # ρ = ωᵀ r̃
+        x_next = self._norm_obs(state.obs_stats, batch.next_obs)
+        a_next, logp_next = self._policy(state.actor, x_next, pref, key)  # a' ~ π(·|s', ω)
+        out = self._critic_out(state.target_critic, x_next, a_next, pref)  # (N, B, ...)
+        # Clipped double Q: per sample, the target critic with the lower expected value.
+        pick = jnp.argmin(self.q_values(out, pref), axis=0)  # (B,)
+        chosen = jnp.take_along_axis(out, pick.reshape(1, -1, *([1] * (out.ndim - 2))), 0)[0]
+        alpha = jnp.exp(state.log_alpha)
+        # Only termination masks the bootstrap; truncation does not.
+        discount = c.gamma * (1.0 - batch.terminated)  # (B,)
+        soft = -alpha * logp_next  # (B,)
+        if c.critic_loss == "ce":
+            z = self.atoms
+            if c.critic_output == "scalar":
+                # z'_j = clip(ρ + γ(1−term)(z_j − α log π(a'|s', ω)))
+                target_atoms = rho[:, None] + discount[:, None] * (z[None, :] + soft[:, None])
+            else:
+                target_atoms = r_scaled[:, :, None] + discount[:, None, None] * (
+                    z[None, None, :] + soft[:, None, None]
+                )
+            target = project(target_atoms, jax.nn.softmax(chosen, axis=-1), z)
+        else:
+            q_next = chosen[:, 0] if c.critic_output == "scalar" else chosen
+            reward = rho if c.critic_output == "scalar" else r_scaled
+            if c.critic_output == "scalar":
+                target = reward + discount * (q_next + soft)
+            else:  # CAPQL: Q̂ = r + γ(1−term)(Q'(s', a', ω) − α·1·log π)
+                target = reward + discount[:, None] * (q_next + soft[:, None])
+        return jax.lax.stop_gradient(target), rho
+
+    def critic_loss(self, critic: Params, state: AgentState, batch: Batch, target: jax.Array):
+        """Critic loss summed over the ensemble, averaged over the batch."""
+        x = self._norm_obs(state.obs_stats, batch.obs)
+        out = self._critic_out(critic, x, self._to_unit(batch.action), batch.preference)
+        if self.config.critic_loss == "ce":
+            # cross-entropy of log-softmax against the projected target; vector: Σ_i CE_i
+            ce = -jnp.sum(target[None] * jax.nn.log_softmax(out, axis=-1), axis=-1)
+            per_sample = ce if self.config.critic_output == "scalar" else jnp.sum(ce, axis=-1)
+        else:
+            pred = out[..., 0] if self.config.critic_output == "scalar" else out
+            err = (pred - target[None]) ** 2
+            per_sample = err if self.config.critic_output == "scalar" else jnp.mean(err, axis=-1)
+        loss = jnp.sum(jnp.mean(per_sample, axis=-1))
+        return loss, jnp.mean(self.q_values(out, batch.preference))
+
+    def actor_loss(self, actor: Params, state: AgentState, batch: Batch, key: jax.Array):
+        """``mean(α log π(ã|s,ω) − min_i Q_i(s, ã, ω))``, ``ã`` reparameterised."""
+        x = self._norm_obs(state.obs_stats, batch.obs)
+        action, logp = self._policy(actor, x, batch.preference, key)
+        out = self._critic_out(state.critic, x, action, batch.preference)
+        q = jnp.min(self.q_values(out, batch.preference), axis=0)
+        alpha = jnp.exp(state.log_alpha)
+        return jnp.mean(alpha * logp - q), logp
+
+    def update(self, state: AgentState, batch: Batch) -> tuple[AgentState, dict[str, jax.Array]]:
+        """One gradient update on ``batch``; pure, jit-able. Returns ``(state, metrics)``."""
+        c = self.config
+        key, k_target, k_actor = jax.random.split(state.key, 3)
+        # 1. critics
+        target, rho = self.critic_target(state, batch, k_target)
+        (c_loss, q_mean), c_grads = jax.value_and_grad(self.critic_loss, has_aux=True)(
+            state.critic, state, batch, target
+        )
+        c_updates, critic_opt = self._optimizer(c.critic_lr).update(c_grads, state.critic_opt)
+        critic = optax.apply_updates(state.critic, c_updates)
+        state = state.replace(critic=critic, critic_opt=critic_opt)
+        # 2. actor, against the updated critics
+        (a_loss, logp), a_grads = jax.value_and_grad(self.actor_loss, has_aux=True)(
+            state.actor, state, batch, k_actor
+        )
+        a_updates, actor_opt = self._optimizer(c.actor_lr).update(a_grads, state.actor_opt)
+        actor = optax.apply_updates(state.actor, a_updates)
+        # 3. temperature: loss = −log α · (log π + H̄)
+        entropy_gap = jax.lax.stop_gradient(jnp.mean(logp) + self.target_entropy)
+        log_alpha, alpha_opt = state.log_alpha, state.alpha_opt
+        if c.autotune_alpha:
+            alpha_grad = -entropy_gap  # d/d(log α) of −log α · gap
+            al_updates, alpha_opt = self._optimizer(c.alpha_lr).update(alpha_grad, alpha_opt)
+            log_alpha = optax.apply_updates(log_alpha, al_updates)
+        # 4. re-project hyperspherical weights to unit norm
+        if c.weight_norm:
+            actor, critic = project_weights(actor), project_weights(critic)
+        # 5. Polyak averaging θ̄ ← τθ + (1−τ)θ̄ of the target critics (never re-projected)
+        target_critic = optax.incremental_update(critic, state.target_critic, c.tau)
+        state = state.replace(
+            actor=actor,
+            critic=critic,
+            target_critic=target_critic,
+            log_alpha=log_alpha,
+            actor_opt=actor_opt,
+            alpha_opt=alpha_opt,
+            key=key,
+            updates=state.updates + 1,
+        )
+        metrics = {
+            "critic_loss": c_loss,
+            "actor_loss": a_loss,
+            "alpha": jnp.exp(log_alpha),
+            "entropy": -jnp.mean(logp),
+            "q_mean": q_mean,
+            "reward_scalarised": jnp.mean(rho),
+        }
+        return state, metrics
+
+    def train_step(
+        self, state: AgentState, batches: Batch
+    ) -> tuple[AgentState, dict[str, jax.Array]]:
+        """``utd`` updates in one ``lax.scan``; ``batches`` has leading axis ``utd``.
+
+        Returns the state and the metrics of the last update.
+        """
+        state, metrics = jax.lax.scan(self.update, state, batches)
+        return state, jax.tree_util.tree_map(lambda m: m[-1], metrics)
+
+
+@functools.lru_cache(maxsize=16)
+def compiled(agent: Agent) -> dict[str, Any]:
+    """Jitted versions of the agent's pure functions, compiled once per agent."""
+    return {
+        "explore": jax.jit(agent.explore, static_argnames="random"),
+        "observe_reward": jax.jit(agent.observe_reward),
+        "train_step": jax.jit(agent.train_step, donate_argnums=0),
+        "act": jax.jit(agent.act),
+    }

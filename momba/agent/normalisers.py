@@ -1,0 +1,87 @@
+"""Running statistics updated once per environment step (SPEC §2.2, §2.3).
+
+Both are small pytrees kept inside :class:`momba.agent.AgentState`, updated by
+pure functions so they can be jitted and vmapped with the rest of the agent.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+#: ε of x̂ = (x − μ)/sqrt(σ² + ε).
+OBS_EPS = 1e-8
+#: Floor of the running max-return magnitude in the reward scale.
+RETURN_FLOOR = 1e-2
+
+
+@struct.dataclass
+class ObsNormState:
+    """Running mean/variance of observations (RSNorm). ``mean``/``var``: ``(obs_dim,)``."""
+
+    mean: jax.Array
+    var: jax.Array
+    count: jax.Array  # scalar float32, number of observations seen
+
+    @classmethod
+    def create(cls, obs_dim: int) -> ObsNormState:
+        """Start at μ = 0, σ² = 1, t = 0."""
+        return cls(
+            mean=jnp.zeros(obs_dim, jnp.float32),
+            var=jnp.ones(obs_dim, jnp.float32),
+            count=jnp.zeros((), jnp.float32),
+        )
+
+
+def update_obs_norm(stats: ObsNormState, obs: jax.Array) -> ObsNormState:
+    """One step of the paper's online update with observation ``obs`` ``(obs_dim,)``.
+
+    ``δ = o − μ_{t−1};  μ_t = μ_{t−1} + δ/t;  σ²_t = σ²_{t−1} + (δ² − σ²_{t−1})/t``.
+    """
+    t = stats.count + 1.0
+    delta = obs.astype(jnp.float32) - stats.mean
+    return ObsNormState(
+        mean=stats.mean + delta / t,
+        var=stats.var + (delta * delta - stats.var) / t,
+        count=t,
+    )
+
+
+def normalize_obs(stats: ObsNormState, obs: jax.Array) -> jax.Array:
+    """``(obs − μ) / sqrt(σ² + 1e-8)`` for ``obs`` of shape ``(..., obs_dim)``."""
+    return (obs - stats.mean) / jnp.sqrt(stats.var + OBS_EPS)
+
+
+@struct.dataclass
+class RewardScaleState:
+    """Per-objective running discounted return ``G`` and its largest magnitude ``M``, ``(d,)``."""
+
+    ret: jax.Array
+    max_abs: jax.Array
+
+    @classmethod
+    def create(cls, reward_dim: int) -> RewardScaleState:
+        """``G = 0``, ``M = 0``."""
+        zeros = jnp.zeros(reward_dim, jnp.float32)
+        return cls(ret=zeros, max_abs=zeros)
+
+
+def update_reward_scale(
+    stats: RewardScaleState, reward: jax.Array, done: jax.Array, gamma: float
+) -> RewardScaleState:
+    """``G ← γ(1 − done)G + r``; ``M ← max(M, |G|)`` (SPEC §2.3).
+
+    Args:
+        stats: current statistics.
+        reward: raw reward vector of this step, ``(d,)``.
+        done: terminated or truncated at this step (bool scalar).
+        gamma: discount.
+    """
+    ret = gamma * (1.0 - done.astype(jnp.float32)) * stats.ret + reward.astype(jnp.float32)
+    return RewardScaleState(ret=ret, max_abs=jnp.maximum(stats.max_abs, jnp.abs(ret)))
+
+
+def scale_rewards(stats: RewardScaleState, reward: jax.Array, best_return: float) -> jax.Array:
+    """``r̃_i = v_max^r · r_i / max(M_i, 1e-2)`` for rewards of shape ``(..., d)``."""
+    return best_return * reward / jnp.maximum(stats.max_abs, RETURN_FLOOR)

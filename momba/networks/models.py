@@ -1,0 +1,107 @@
+"""The actor and the critic ensemble, for both architectures (SPEC §2.2).
+
+Inputs are already normalised by the caller: the actor sees ``[x̂, ω]`` and
+each critic ``[x̂, a, ω]`` (``a`` in ``[-1, 1]``). ``architecture="simba"``
+builds SimbaV2 networks (feature and weight normalisation switchable);
+``"mlp"`` builds CAPQL's plain ReLU MLP of the same width and depth.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import linen as nn
+
+from momba.networks.layers import HyperHead, MLPTrunk, SimbaTrunk
+
+#: log σ = LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN)/2 · (1 + tanh(raw)), i.e. −10 + 6(1 + tanh).
+LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
+
+
+def _trunk(architecture: str, width: int, blocks: int, c_shift: float, feature_norm: bool):
+    if architecture == "simba":
+        return SimbaTrunk(width, blocks, c_shift, feature_norm)
+    return MLPTrunk(width, blocks)
+
+
+def _head(architecture: str, width: int, features: int, feature_norm: bool):
+    if architecture == "simba":
+        return HyperHead(width, features, feature_norm)
+    return nn.Dense(features)
+
+
+class Actor(nn.Module):
+    """Tanh-Gaussian policy network: returns ``(mean, log_std)``, each ``(..., |A|)``."""
+
+    action_dim: int
+    width: int = 128
+    blocks: int = 2
+    architecture: str = "simba"
+    feature_norm: bool = True
+    c_shift: float = 3.0
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:  # noqa: D102
+        z = _trunk(self.architecture, self.width, self.blocks, self.c_shift, self.feature_norm)(x)
+        mean = _head(self.architecture, self.width, self.action_dim, self.feature_norm)(z)
+        raw = _head(self.architecture, self.width, self.action_dim, self.feature_norm)(z)
+        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (1.0 + jnp.tanh(raw))
+        return mean, log_std
+
+
+class Critic(nn.Module):
+    """One critic: returns raw outputs of shape ``(..., *output_shape)``.
+
+    ``output_shape`` is ``(num_atoms,)`` (categorical, scalarised),
+    ``(d, num_atoms)`` (categorical, vector), ``(1,)`` or ``(d,)`` (MSE).
+    """
+
+    output_shape: tuple[int, ...]
+    width: int = 256
+    blocks: int = 2
+    architecture: str = "simba"
+    feature_norm: bool = True
+    c_shift: float = 3.0
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:  # noqa: D102
+        z = _trunk(self.architecture, self.width, self.blocks, self.c_shift, self.feature_norm)(x)
+        size = 1
+        for n in self.output_shape:
+            size *= n
+        out = _head(self.architecture, self.width, size, self.feature_norm)(z)
+        return out.reshape(*out.shape[:-1], *self.output_shape)
+
+
+class CriticEnsemble(nn.Module):
+    """``num_critics`` independent critics with stacked parameters (leading axis).
+
+    Returns ``(num_critics, ..., *output_shape)``.
+    """
+
+    num_critics: int
+    output_shape: tuple[int, ...]
+    width: int = 256
+    blocks: int = 2
+    architecture: str = "simba"
+    feature_norm: bool = True
+    c_shift: float = 3.0
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:  # noqa: D102
+        ensemble = nn.vmap(
+            Critic,
+            variable_axes={"params": 0},
+            split_rngs={"params": True},
+            in_axes=None,
+            out_axes=0,
+            axis_size=self.num_critics,
+        )
+        return ensemble(
+            self.output_shape,
+            self.width,
+            self.blocks,
+            self.architecture,
+            self.feature_norm,
+            self.c_shift,
+        )(x)

@@ -1,0 +1,36 @@
+import dataclasses
+
+import pytest
+
+from momba.config import AgentConfig, Config, NetworkConfig
+
+
+def tiny_config(**overrides) -> Config:
+    """A small but complete run: the real agent, narrow networks, a few hundred steps."""
+    agent = AgentConfig(
+        actor=NetworkConfig(width=16, blocks=1),
+        critic=NetworkConfig(width=32, blocks=1),
+        num_atoms=21,
+        batch_size=32,
+    )
+    base = Config(
+        env_id="momba/Hopper-v4",
+        steps=400,
+        seed=3,
+        buffer_size=10_000,
+        learning_starts=100,
+        eval_every=200,
+        eval_prefs=4,
+        eval_episodes=1,
+        checkpoint_every=100,
+        agent=agent,
+    )
+    agent_overrides = overrides.pop("agent", {})
+    return dataclasses.replace(
+        base, agent=dataclasses.replace(base.agent, **agent_overrides), **overrides
+    )
+
+
+@pytest.fixture
+def tiny():
+    return tiny_config

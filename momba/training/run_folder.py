@@ -1,0 +1,163 @@
+"""The run folder: everything a run leaves on disk, in open formats.
+
+Layout (format version :data:`FORMAT_VERSION`)::
+
+    RUN/
+      config.json          {"momba_format": 1, "momba_version": ..., "config": {...}}
+      metrics.csv          one row per evaluation (see :data:`METRIC_COLUMNS`)
+      fronts/step_000005000.npz   raw result of each evaluation (FrontEvaluation arrays)
+      front.png            the latest front
+      checkpoint.npz       the latest checkpoint (agent, replay buffer, loop state)
+
+Every file is written to a temporary name and renamed into place, so a crash
+or Ctrl-C never leaves a half-written file and never loses finished results.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from momba.training.checkpoint import CHECKPOINT_NAME, FORMAT_VERSION
+
+#: Columns of ``metrics.csv``, in order. Losses are those of the last update before
+#: the evaluation (empty before learning starts). ``sps``: environment steps per second
+#: of training since the previous evaluation (evaluation time excluded).
+METRIC_COLUMNS = (
+    "step",
+    "hv",
+    "eum",
+    "sparsity",
+    "cardinality",
+    "episodes",
+    "sps",
+    "wall_s",
+    "eval_s",
+    "critic_loss",
+    "actor_loss",
+    "alpha",
+    "entropy",
+    "q_mean",
+)
+
+
+class RunFolderError(ValueError):
+    """A folder that cannot be used for this run."""
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class RunFolder:
+    """Reads and writes one run folder.
+
+    Args:
+        path: the folder.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    @property
+    def config_path(self) -> Path:  # noqa: D102
+        return self.path / "config.json"
+
+    @property
+    def metrics_path(self) -> Path:  # noqa: D102
+        return self.path / "metrics.csv"
+
+    @property
+    def checkpoint_path(self) -> Path:  # noqa: D102
+        return self.path / CHECKPOINT_NAME
+
+    @property
+    def fronts_dir(self) -> Path:  # noqa: D102
+        return self.path / "fronts"
+
+    def front_path(self, step: int) -> Path:
+        """File of the raw front evaluated at ``step``."""
+        return self.fronts_dir / f"step_{step:09d}.npz"
+
+    # ------------------------------------------------------------------ create
+    def create(self, config_dict: dict[str, Any], version: str) -> None:
+        """Start a new run here; refuse a folder that already holds files."""
+        if self.path.exists() and not self.path.is_dir():
+            raise RunFolderError(f"--out {self.path} is a file; allowed: a new or empty folder")
+        if self.path.is_dir() and any(self.path.iterdir()):
+            what = "a momba run" if self.config_path.exists() else "other files"
+            raise RunFolderError(
+                f"--out {self.path} already holds {what}; allowed: a new or empty folder "
+                f"(or continue it with --resume {self.path})"
+            )
+        self.fronts_dir.mkdir(parents=True, exist_ok=True)
+        record = {"momba_format": FORMAT_VERSION, "momba_version": version, "config": config_dict}
+        _atomic_write(self.config_path, json.dumps(record, indent=2, sort_keys=True).encode())
+
+    def read_config(self) -> dict[str, Any]:
+        """The stored config dict; raise a one-line error for a foreign or old folder."""
+        if not self.config_path.is_file():
+            raise RunFolderError(f"{self.path} is not a momba run folder (no config.json)")
+        try:
+            record = json.loads(self.config_path.read_text())
+        except (OSError, ValueError) as e:
+            raise RunFolderError(f"{self.config_path} is not valid JSON ({e})") from None
+        fmt = record.get("momba_format") if isinstance(record, dict) else None
+        if fmt != FORMAT_VERSION:
+            raise RunFolderError(
+                f"{self.path} was written with run-folder format {fmt!r}; this momba reads "
+                f"format {FORMAT_VERSION}"
+            )
+        return record["config"]
+
+    # ----------------------------------------------------------------- results
+    def write_metrics(self, rows: list[dict[str, Any]]) -> None:
+        """Rewrite ``metrics.csv`` from all rows so far (atomic)."""
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=METRIC_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in METRIC_COLUMNS})
+        _atomic_write(self.metrics_path, buf.getvalue().encode())
+
+    def read_metrics(self) -> list[dict[str, float]]:
+        """Rows of ``metrics.csv`` as floats (empty cells become NaN)."""
+        if not self.metrics_path.is_file():
+            return []
+        with open(self.metrics_path, newline="") as f:
+            return [
+                {k: float(v) if v != "" else float("nan") for k, v in row.items()}
+                for row in csv.DictReader(f)
+            ]
+
+    def write_front(self, step: int, arrays: dict[str, np.ndarray]) -> Path:
+        """Store the raw arrays of the evaluation at ``step`` (atomic)."""
+        self.fronts_dir.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        path = self.front_path(step)
+        _atomic_write(path, buf.getvalue())
+        return path
+
+    def read_front(self, step: int | None = None) -> dict[str, np.ndarray]:
+        """The raw arrays of the evaluation at ``step`` (default: the latest)."""
+        if step is None:
+            files = sorted(self.fronts_dir.glob("step_*.npz"))
+            if not files:
+                raise RunFolderError(f"{self.path} holds no evaluated front yet")
+            path = files[-1]
+        else:
+            path = self.front_path(step)
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}

@@ -1,0 +1,171 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from momba.training import loop
+from momba.training.loop import resume, train
+from momba.training.run_folder import METRIC_COLUMNS, RunFolder
+
+TIMING = {"sps", "wall_s", "eval_s"}
+
+
+def comparable(rows):
+    return [{k: v for k, v in row.items() if k not in TIMING} for row in rows]
+
+
+def test_same_seed_same_metrics(tiny):
+    a = train(tiny(), progress=False)
+    b = train(tiny(), progress=False)
+    assert len(a.rows) == 2 and a.rows[-1]["step"] == 400
+    assert comparable(a.rows) == comparable(b.rows)
+    np.testing.assert_array_equal(a.front.episode_returns, b.front.episode_returns)
+    c = train(tiny(seed=4), progress=False)
+    assert comparable(c.rows) != comparable(a.rows)
+
+
+def test_run_folder_contents(tiny, tmp_path):
+    out = tmp_path / "run"
+    result = train(tiny(), out, progress=False)
+    folder = RunFolder(out)
+    assert json.loads(folder.config_path.read_text())["config"]["env_id"] == "momba/Hopper-v4"
+    rows = folder.read_metrics()
+    assert [r["step"] for r in rows] == [200, 400]
+    assert set(METRIC_COLUMNS) <= set(rows[0])
+    assert rows[-1]["hv"] == pytest.approx(result.rows[-1]["hv"])
+    front = folder.read_front()
+    assert front["returns"].shape == (4, 2) and front["episode_returns"].shape == (4, 1, 2)
+    assert (out / "front.png").stat().st_size > 1000
+    assert folder.checkpoint_path.is_file()
+
+
+def test_resume_after_interrupt_is_identical(tiny, tmp_path, monkeypatch):
+    reference = train(tiny(), tmp_path / "ref", progress=False)
+
+    out = tmp_path / "run"
+    real_make_env = loop.make_env
+    calls = {"n": 0}
+
+    def make_interrupting_env(env_id):
+        env = real_make_env(env_id)
+        step = env.step
+
+        def interrupting_step(action):
+            calls["n"] += 1
+            if calls["n"] == 333:  # mid-episode, after an evaluation and checkpoints
+                raise KeyboardInterrupt
+            return step(action)
+
+        env.step = interrupting_step
+        return env
+
+    monkeypatch.setattr(loop, "make_env", make_interrupting_env)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny(), out, progress=False)
+    monkeypatch.setattr(loop, "make_env", real_make_env)
+    assert RunFolder(out).checkpoint_path.is_file()
+    resumed = resume(out, progress=False)
+    assert comparable(resumed.rows) == comparable(reference.rows)
+    np.testing.assert_array_equal(resumed.front.episode_returns, reference.front.episode_returns)
+    ref_ckpt = np.load(RunFolder(tmp_path / "ref").checkpoint_path)
+    new_ckpt = np.load(RunFolder(out).checkpoint_path)
+    for key in ref_ckpt.files:
+        if key != "meta":
+            np.testing.assert_array_equal(ref_ckpt[key], new_ckpt[key], err_msg=key)
+    assert [r["step"] for r in RunFolder(out).read_metrics()] == [200, 400]
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "momba.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+TINY_FLAGS = [
+    "--steps",
+    "150",
+    "--eval-every",
+    "150",
+    "--eval-prefs",
+    "2",
+    "--eval-episodes",
+    "1",
+    "--set",
+    "learning_starts=100",
+    "--set",
+    "agent.actor.width=8",
+    "--set",
+    "agent.critic.width=8",
+    "--set",
+    "agent.num_atoms=11",
+    "--set",
+    "agent.batch_size=8",
+    "--no-progress",
+]
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["--env", "momba/Nope-v1"], "momba/Hopper-v4"),
+        (["--env", "deep-sea-treasure-v0"], "action space"),
+        (["--preset", "nope"], "allowed: momba"),
+        (["--steps", "0"], "steps=0"),
+        (["--steps", "-5"], "steps=-5"),
+        (["--set", "agent.widht=3"], "unknown config key 'agent.widht'"),
+        (["--set", "agent.critic_loss=huber"], "allowed: ce, mse"),
+    ],
+)
+def test_cli_bad_input_is_one_line_error(args, fragment):
+    proc = run_cli("train", *args, "--no-progress")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert fragment in lines[0]
+
+
+def test_cli_refuses_existing_run_and_bad_checkpoints(tmp_path):
+    out = tmp_path / "run"
+    proc = run_cli("train", *TINY_FLAGS, "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    before = (out / "metrics.csv").read_bytes()
+    # a folder that holds another run is never overwritten
+    proc = run_cli("train", *TINY_FLAGS, "--out", str(out))
+    assert proc.returncode == 2 and "already holds a momba run" in proc.stderr
+    assert (out / "metrics.csv").read_bytes() == before
+    # a corrupt checkpoint
+    ckpt = out / "checkpoint.npz"
+    good = ckpt.read_bytes()
+    ckpt.write_bytes(good[: len(good) // 2])
+    for command in (["train", "--resume", str(out)], ["evaluate", str(out)]):
+        proc = run_cli(*command, "--no-progress")
+        assert proc.returncode == 2
+        assert len(proc.stderr.strip().splitlines()) == 1
+        assert "corrupt" in proc.stderr
+    assert (out / "metrics.csv").read_bytes() == before
+    # a results folder from another version
+    ckpt.write_bytes(good)
+    record = json.loads((out / "config.json").read_text())
+    record["momba_format"] = 99
+    (out / "config.json").write_text(json.dumps(record))
+    proc = run_cli("train", "--resume", str(out), "--no-progress")
+    assert proc.returncode == 2 and "format 99" in proc.stderr
+
+
+def test_cli_evaluate_writes_front(tmp_path):
+    out = tmp_path / "run"
+    assert run_cli("train", *TINY_FLAGS, "--out", str(out)).returncode == 0
+    proc = run_cli(
+        "evaluate", str(out), "--eval-prefs", "3", "--eval-episodes", "1", "--no-progress"
+    )
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["step"] == 150 and result["hv"] >= 0
+    saved = np.load(out / "evaluations" / "step_000000150-p3-e1-s0.npz")
+    assert saved["returns"].shape == (3, 2)

@@ -1,7 +1,7 @@
-"""The ``momba`` command line: ``train``, ``evaluate``, ``presets``.
+"""The ``momba`` command line: ``train``, ``evaluate``, ``presets``, ``params``.
 
 Bare ``momba train`` runs the embedded demo (:data:`DEMO`): a few thousand
-steps of the paper's agent on ``momba/Hopper-v4`` that finish in a few minutes
+steps of the paper's agent on ``momba/Walker2d-v4`` that finish in a few minutes
 on a 2-core CPU and leave a run folder with a front to look at. Every flag
 overrides one field; ``--set KEY=VALUE`` reaches any config field.
 """
@@ -12,10 +12,17 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from momba.config import AgentConfig
+
+#: ``(obs_dim, action_low, action_high, reward_dim)`` of an environment.
+EnvDims = tuple[int, tuple[float, ...], tuple[float, ...], int]
 
 #: The embedded default of ``momba train`` (CLI defaults; the paper's runs pass --steps 1000000).
 DEMO = {
-    "env_id": "momba/Hopper-v4",
+    "env_id": "momba/Walker2d-v4",
     "steps": 3000,
     "eval_every": 1500,
     "checkpoint_every": 1000,
@@ -28,7 +35,7 @@ DEMO = {
 def _train_parser(sub) -> None:
     p = sub.add_parser(
         "train",
-        help="train an agent (bare: a few-minute demo on momba/Hopper-v4)",
+        help="train an agent (bare: a few-minute demo on momba/Walker2d-v4)",
         description="Train one seed and evaluate it with the paper's protocol.",
     )
     p.add_argument(
@@ -81,7 +88,8 @@ def _train_parser(sub) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override any config field, e.g. --set agent.critic.width=512",
+        help="override any config field, e.g. --set critic.width=512 (agent fields may "
+        "drop the 'agent.' prefix)",
     )
     p.add_argument(
         "--resume",
@@ -195,6 +203,196 @@ def _cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+def _params_parser(sub) -> None:
+    p = sub.add_parser(
+        "params",
+        help="trainable parameter counts per preset and critic-size point",
+        description="Count the trainable parameters of each preset's agent on each env "
+        "(from the shapes of Agent.init(0); nothing is trained).",
+    )
+    p.add_argument(
+        "--env",
+        dest="env_ids",
+        nargs="+",
+        default=None,
+        metavar="ENV_ID",
+        help="env ids whose dimensions to use (default: the 7 momba tasks)",
+    )
+    p.add_argument(
+        "--preset",
+        dest="preset_names",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="presets to count (default: all, see `momba presets`)",
+    )
+    p.add_argument("--markdown", action="store_true", help="print Markdown tables")
+
+
+def env_dimensions(env_id: str) -> EnvDims:
+    """``(obs_dim, action_low, action_high, reward_dim)`` of ``env_id`` (built, then closed)."""
+    from momba.envs import make_env, validate_env_id
+    from momba.training.loop import env_dims
+
+    validate_env_id(env_id)
+    env = make_env(env_id)
+    try:
+        obs_dim, low, high, d = env_dims(env)
+    finally:
+        env.close()
+    return obs_dim, tuple(low.tolist()), tuple(high.tolist()), d
+
+
+#: Agent fields that never change a parameter shape; counts ignore them (cache key).
+_SHAPE_FREE = (
+    "observation_norm",
+    "weight_norm",
+    "double_q",
+    "v_min",
+    "v_max",
+    "reward_scaling",
+    "reward_scale",
+    "c_shift",
+    "gamma",
+    "tau",
+    "actor_lr",
+    "critic_lr",
+    "alpha_lr",
+    "alpha_init",
+    "target_entropy",
+    "batch_size",
+    "utd",
+    "preference_sampling",
+)
+_COUNT_CACHE: dict[tuple[AgentConfig, EnvDims], dict[str, int]] = {}
+
+
+def parameter_counts(agent_config: AgentConfig, dims: EnvDims) -> dict[str, int]:
+    """Trainable parameters of ``Agent(agent_config, *dims).init(0)``.
+
+    Only shapes are built (``jax.eval_shape``), so even the widest critics cost one
+    trace. Returns :meth:`momba.agent.Agent.num_params` plus ``critic``, one critic's
+    count. Configs that differ only in :data:`_SHAPE_FREE` fields share one count.
+    """
+    import dataclasses
+
+    import jax
+
+    from momba.agent import Agent
+    from momba.config import AgentConfig
+
+    defaults = AgentConfig()
+    reduced = dataclasses.replace(agent_config, **{f: getattr(defaults, f) for f in _SHAPE_FREE})
+    key = (reduced, dims)
+    if key not in _COUNT_CACHE:
+        agent = Agent(reduced, *dims)
+        counts = agent.num_params(jax.eval_shape(agent.init, 0))
+        counts["critic"] = counts["critics"] // reduced.num_critics
+        _COUNT_CACHE[key] = counts
+    return dict(_COUNT_CACHE[key])
+
+
+def _table(headers: list[str], rows: list[list[str]], markdown: bool) -> str:
+    """Rows as a Markdown pipe table or as aligned plain text (first column left-aligned)."""
+    if markdown:
+        align = ["---"] + ["---:"] * (len(headers) - 1)
+        lines = [headers, align, *rows]
+        return "\n".join("| " + " | ".join(cells) + " |" for cells in lines)
+    widths = [max(len(r[i]) for r in [headers, *rows]) for i in range(len(headers))]
+
+    def fmt(cells: list[str]) -> str:
+        first = cells[0].ljust(widths[0])
+        return "  ".join([first] + [c.rjust(w) for c, w in zip(cells[1:], widths[1:], strict=True)])
+
+    return "\n".join([fmt(headers), "  ".join("-" * w for w in widths), *map(fmt, rows)])
+
+
+def parameter_report(
+    env_ids: list[str] | None = None,
+    preset_names: list[str] | None = None,
+    markdown: bool = False,
+) -> str:
+    """The text of ``momba params``: totals per preset, a breakdown, the critic-size study.
+
+    Args:
+        env_ids: envs whose dimensions are used (default: the 7 momba tasks).
+        preset_names: presets to count (default: all).
+        markdown: Markdown tables instead of plain text.
+    """
+    from momba.config import CRITIC_SIZE_GRID, preset, presets
+    from momba.envs import MOMBA_ENV_IDS
+
+    env_ids = list(env_ids or MOMBA_ENV_IDS)
+    names = list(preset_names or presets())
+    configs = {name: preset(name).agent for name in names}
+    dims = {env_id: env_dimensions(env_id) for env_id in env_ids}
+    short = [e.removeprefix("momba/") for e in env_ids]
+
+    def n(value: int) -> str:
+        return f"{value:,}"
+
+    def heading(text: str) -> str:
+        return f"### {text}\n" if markdown else f"{text}\n{'=' * len(text)}"
+
+    out = [
+        heading("Environment dimensions"),
+        _table(
+            ["env", "observation", "action", "objectives"],
+            [[e, str(o), str(len(lo)), str(d)] for e, (o, lo, _, d) in dims.items()],
+            markdown,
+        ),
+        "",
+        heading("Trainable parameters per preset (actor + all critics + log alpha)"),
+        _table(
+            ["preset", *short],
+            [
+                [name, *(n(parameter_counts(configs[name], dims[e])["total"]) for e in env_ids)]
+                for name in names
+            ],
+            markdown,
+        ),
+    ]
+    rows = []
+    for name in [p for p in ("momba", "capql") if p in configs]:
+        for e, label in zip(env_ids, short, strict=True):
+            c = parameter_counts(configs[name], dims[e])
+            rows.append(
+                [label, name, *map(n, (c["actor"], c["critic"], c["critics"], c["alpha"]))]
+                + [n(c["total"])]
+            )
+    if rows:
+        out += [
+            "",
+            heading("Breakdown"),
+            _table(
+                ["env", "preset", "actor", "one critic", "critics", "log alpha", "total"],
+                rows,
+                markdown,
+            ),
+        ]
+    grid = [row for row in CRITIC_SIZE_GRID if row[3] in configs]
+    if grid:
+        out += [
+            "",
+            heading("Critic-size study: parameters of one critic"),
+            _table(
+                ["architecture / loss / width (preset)", *short],
+                [
+                    [f"{arch} / {loss} / {width} ({name})"]
+                    + [n(parameter_counts(configs[name], dims[e])["critic"]) for e in env_ids]
+                    for arch, loss, width, name in grid
+                ],
+                markdown,
+            ),
+        ]
+    return "\n".join(out)
+
+
+def _cmd_params(args: argparse.Namespace) -> int:
+    print(parameter_report(args.env_ids, args.preset_names, args.markdown))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``momba`` command."""
     parser = argparse.ArgumentParser(prog="momba", description=__doc__.splitlines()[0])
@@ -202,8 +400,14 @@ def main(argv: list[str] | None = None) -> int:
     _train_parser(sub)
     _evaluate_parser(sub)
     sub.add_parser("presets", help="list the named configs")
+    _params_parser(sub)
     args = parser.parse_args(argv)
-    commands = {"train": _cmd_train, "evaluate": _cmd_evaluate, "presets": _cmd_presets}
+    commands = {
+        "train": _cmd_train,
+        "evaluate": _cmd_evaluate,
+        "presets": _cmd_presets,
+        "params": _cmd_params,
+    }
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

@@ -19,6 +19,7 @@ Architecture = Literal["simba", "mlp"]
 CriticLoss = Literal["ce", "mse"]
 CriticOutput = Literal["scalar", "vector"]
 PreferenceSampling = Literal["episode", "step"]
+DoubleQ = Literal["scalarised", "elementwise"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,9 +49,15 @@ class AgentConfig:
         weight_norm: unit-norm re-projection of hyperspherical weights (WN).
         critic_loss: ``ce`` (categorical cross-entropy) or ``mse``.
         critic_output: ``scalar`` (scalarised return) or ``vector`` (per objective).
+        double_q: clipped double-Q rule of a ``vector`` critic: ``scalarised`` takes, per
+            sample, the critic with the lower ``ωᵀQ`` (the paper, SPEC §2.4);
+            ``elementwise`` takes the minimum per objective (CAPQL's code). A scalar
+            critic has one objective, so both rules agree.
         num_atoms: atoms of the categorical support.
         v_min: lowest atom, in scaled-return units.
         v_max: highest atom, in scaled-return units.
+        reward_scaling: scale each reward component by its running best-return
+            magnitude (SPEC §2.3); off: the critics see raw rewards (CAPQL).
         reward_scale: best-return scale ``v_max^r`` of the reward scaler (SPEC §2.3).
         c_shift: constant appended to inputs before ℓ2 normalisation.
         gamma: discount factor.
@@ -75,9 +82,11 @@ class AgentConfig:
     weight_norm: bool = True
     critic_loss: CriticLoss = "ce"
     critic_output: CriticOutput = "scalar"
+    double_q: DoubleQ = "scalarised"
     num_atoms: int = 101
     v_min: float = -5.0
     v_max: float = 5.0
+    reward_scaling: bool = True
     reward_scale: float = 3.0
     c_shift: float = 3.0
     gamma: float = 0.99
@@ -107,6 +116,7 @@ class Config:
         eval_prefs: evaluation preferences (SPEC §4: 100).
         eval_episodes: episodes per evaluation preference (SPEC §4: 5).
         checkpoint_every: write a checkpoint every this many steps (and at the end).
+        eval_at_start: also evaluate the untrained policy at step 0.
         agent: the agent's hyperparameters.
     """
 
@@ -119,6 +129,7 @@ class Config:
     eval_prefs: int = 100
     eval_episodes: int = 5
     checkpoint_every: int = 10_000
+    eval_at_start: bool = True
     agent: AgentConfig = AgentConfig()
 
     def to_dict(self) -> dict[str, Any]:
@@ -226,17 +237,30 @@ def config_keys() -> list[str]:
 def override(config: Any, key: str, value: Any) -> Any:
     """Return ``config`` with the dotted ``key`` set to ``value`` (converted and checked).
 
+    On a :class:`Config`, a key of the agent may leave out its ``agent.`` prefix
+    (``critic.width`` means ``agent.critic.width``, ``utd`` means ``agent.utd``):
+    :class:`Config` and :class:`AgentConfig` share no field name, so the short form
+    is never ambiguous (a shared name would resolve to the :class:`Config` field).
+
     Raises:
         ValueError: one line, for an unknown key (listing the allowed keys) or a
             value of the wrong type.
     """
-    return _override(config, key, value, key)
+    path = key
+    if isinstance(config, Config):
+        head = key.partition(".")[0]
+        if head not in _field_types(Config) and head in _field_types(AgentConfig):
+            path = f"agent.{key}"
+    return _override(config, path, value, key)
 
 
 def _override(config: Any, key: str, value: Any, full_key: str) -> Any:
     head, _, rest = key.partition(".")
     hints = _field_types(type(config))
-    unknown = f"unknown config key {full_key!r}; allowed: {', '.join(config_keys())}"
+    unknown = (
+        f"unknown config key {full_key!r}; allowed: {', '.join(config_keys())} "
+        "(agent.* keys also without the 'agent.' prefix)"
+    )
     if head not in hints:
         raise ValueError(unknown)
     hint = hints[head]
@@ -267,11 +291,133 @@ def from_dict(data: dict[str, Any]) -> Config:
 
 # ---------------------------------------------------------------------------
 # Presets: named starting points; `momba presets` lists them.
+#
+# Every preset is a set of dotted overrides of the one Config (SPEC §2.4): an
+# ablation cell changes only what its name says and keeps Momba's other defaults.
+# docs/variants.md explains each one and the figure it belongs to.
 # ---------------------------------------------------------------------------
 
-_PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
-    "momba": ("the paper's Momba: SimbaV2 networks, categorical scalarised critic", {}),
+#: morl-baselines' CAPQL defaults (``CAPQL.__init__``: lr 3e-4, tau 0.005, batch 128,
+#: net_arch [256, 256] for actor and critics, 2 Q-nets, fixed alpha 0.2,
+#: learning_starts 1000, buffer 1e6, gamma 0.99, one gradient update per step); a
+#: new preference every step, raw observations and rewards, per-objective min of
+#: the two target critics (its ``th.min`` over the stacked vector Q-values).
+_CAPQL: dict[str, Any] = {
+    "learning_starts": 1000,
+    "agent.architecture": "mlp",
+    "agent.actor": {"width": 256, "blocks": 2},
+    "agent.critic": {"width": 256, "blocks": 2},
+    "agent.feature_norm": False,  # no effect on MLPs; off so the config says what runs
+    "agent.weight_norm": False,
+    "agent.observation_norm": False,
+    "agent.reward_scaling": False,
+    "agent.critic_loss": "mse",
+    "agent.critic_output": "vector",
+    "agent.double_q": "elementwise",
+    "agent.actor_lr": 3e-4,
+    "agent.critic_lr": 3e-4,
+    "agent.tau": 0.005,
+    "agent.batch_size": 128,
+    "agent.autotune_alpha": False,
+    "agent.alpha_init": 0.2,
+    "agent.preference_sampling": "step",
 }
+
+#: The MLP cells of the critic-loss ablation (Fig. "critic scaling"): CAPQL's 2x256 MLP
+#: actor; the MLP critic's default width 1024 has about Momba's critic parameters.
+_MLP: dict[str, Any] = {
+    "agent.architecture": "mlp",
+    "agent.actor": {"width": 256, "blocks": 2},
+    "agent.critic": {"width": 1024, "blocks": 2},
+}
+
+#: Widths of the critic-size study (paper §5.3): similar parameter counts pair up
+#: (Simba 64/128/256/512 with MLP 256/512/1024/2048).
+CRITIC_WIDTHS: dict[str, tuple[int, ...]] = {
+    "simba": (64, 128, 256, 512),
+    "mlp": (256, 512, 1024, 2048),
+}
+
+
+def _norm_subset(fn: bool, on: bool, wn: bool) -> dict[str, Any]:
+    return {"agent.feature_norm": fn, "agent.observation_norm": on, "agent.weight_norm": wn}
+
+
+_PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
+    "momba": (
+        "the paper's Momba: SimbaV2 networks, categorical scalarised critic (the paper's defaults)",
+        {},
+    ),
+    "capql": (
+        "CAPQL baseline: MLP 2x256, MSE vector critic, new preference per step, fixed alpha 0.2",
+        _CAPQL,
+    ),
+    # ---- critic loss x architecture (Fig. critic scaling), vector critics (App. vector)
+    "simba-mse": (
+        "Simba networks with an MSE (expected-value) scalarised critic",
+        {"agent.critic_loss": "mse"},
+    ),
+    "mlp-ce": ("MLP actor 2x256 and MLP critic 2x1024 with Momba's categorical critic", _MLP),
+    "mlp-mse": (
+        "MLP actor 2x256 and MLP critic 2x1024 with an MSE critic (parameter-scaled CAPQL)",
+        {**_MLP, "agent.critic_loss": "mse"},
+    ),
+    "momba-vector": (
+        "Momba with d categorical heads (vector critic, Q = sum_i w_i E[Z_i])",
+        {"agent.critic_output": "vector"},
+    ),
+    "simba-mse-vector": (
+        "Simba networks with an MSE vector critic (one value per objective)",
+        {"agent.critic_loss": "mse", "agent.critic_output": "vector"},
+    ),
+    "mlp-ce-vector": (
+        "mlp-ce with d categorical heads (vector critic)",
+        {**_MLP, "agent.critic_output": "vector"},
+    ),
+    "mlp-mse-vector": (
+        "mlp-mse with an MSE vector critic (CAPQL's critic, Momba's rest)",
+        {**_MLP, "agent.critic_loss": "mse", "agent.critic_output": "vector"},
+    ),
+    # ---- normalisation subsets (Fig. normalisation ablation); all three on is `momba`
+    "no-fn": ("Momba without feature normalisation (FN)", _norm_subset(False, True, True)),
+    "no-on": ("Momba without observation normalisation (ON)", _norm_subset(True, False, True)),
+    "no-wn": ("Momba without weight normalisation (WN)", _norm_subset(True, True, False)),
+    "no-fn-on": ("Momba with weight normalisation only", _norm_subset(False, False, True)),
+    "no-fn-wn": ("Momba with observation normalisation only", _norm_subset(False, True, False)),
+    "no-on-wn": ("Momba with feature normalisation only", _norm_subset(True, False, False)),
+    "no-norm": ("Momba without FN, ON and WN", _norm_subset(False, False, False)),
+    # ---- update-to-data ratio (Fig. UTD) and preference sampling
+    "utd-2": ("Momba with 2 gradient updates per environment step", {"agent.utd": 2}),
+    "utd-4": ("Momba with 4 gradient updates per environment step", {"agent.utd": 4}),
+    "utd-8": ("Momba with 8 gradient updates per environment step", {"agent.utd": 8}),
+    "pref-step": (
+        "Momba with a new preference every step (CAPQL's sampling)",
+        {"agent.preference_sampling": "step"},
+    ),
+}
+
+
+#: The critic-size study as ``(architecture, critic_loss, width, preset name)`` rows.
+CRITIC_SIZE_GRID: list[tuple[str, str, int, str]] = []
+
+
+def _add_critic_size_points() -> None:
+    """Fill :data:`CRITIC_SIZE_GRID`, adding a preset for each point not named above."""
+    cells = {("simba", "ce"): "momba", ("simba", "mse"): "simba-mse"}
+    cells |= {("mlp", "ce"): "mlp-ce", ("mlp", "mse"): "mlp-mse"}
+    for (arch, loss), cell in cells.items():
+        overrides = _PRESETS[cell][1]
+        default = overrides.get("agent.critic", {}).get("width", AgentConfig().critic.width)
+        for width in CRITIC_WIDTHS[arch]:
+            name = cell
+            if width != default:
+                name = f"{arch}-w{width}" if loss == "ce" else f"{arch}-{loss}-w{width}"
+                text = f"{cell} with critic width {width} (critic-size study)"
+                _PRESETS[name] = (text, {**overrides, "agent.critic.width": width})
+            CRITIC_SIZE_GRID.append((arch, loss, width, name))
+
+
+_add_critic_size_points()
 
 
 def presets() -> dict[str, str]:

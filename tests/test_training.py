@@ -19,7 +19,7 @@ def comparable(rows):
 def test_same_seed_same_metrics(tiny):
     a = train(tiny(), progress=False)
     b = train(tiny(), progress=False)
-    assert len(a.rows) == 2 and a.rows[-1]["step"] == 400
+    assert [r["step"] for r in a.rows] == [0, 200, 400]
     assert comparable(a.rows) == comparable(b.rows)
     np.testing.assert_array_equal(a.front.episode_returns, b.front.episode_returns)
     c = train(tiny(seed=4), progress=False)
@@ -32,7 +32,7 @@ def test_run_folder_contents(tiny, tmp_path):
     folder = RunFolder(out)
     assert json.loads(folder.config_path.read_text())["config"]["env_id"] == "momba/Hopper-v4"
     rows = folder.read_metrics()
-    assert [r["step"] for r in rows] == [200, 400]
+    assert [r["step"] for r in rows] == [0, 200, 400]
     assert set(METRIC_COLUMNS) <= set(rows[0])
     assert rows[-1]["hv"] == pytest.approx(result.rows[-1]["hv"])
     front = folder.read_front()
@@ -74,7 +74,7 @@ def test_resume_after_interrupt_is_identical(tiny, tmp_path, monkeypatch):
     for key in ref_ckpt.files:
         if key != "meta":
             np.testing.assert_array_equal(ref_ckpt[key], new_ckpt[key], err_msg=key)
-    assert [r["step"] for r in RunFolder(out).read_metrics()] == [200, 400]
+    assert [r["step"] for r in RunFolder(out).read_metrics()] == [0, 200, 400]
 
 
 def run_cli(*args, cwd=None):

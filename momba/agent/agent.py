@@ -133,7 +133,9 @@ class Agent:
     def atoms(self) -> jax.Array:
         """The categorical support ``(num_atoms,)``."""
         c = self.config
-        return support(c.v_min, c.v_max, c.num_atoms)
+        # Concrete even when first read inside a jit trace (a cached tracer would leak).
+        with jax.ensure_compile_time_eval():
+            return support(c.v_min, c.v_max, c.num_atoms)
 
     @property
     def target_entropy(self) -> float:
@@ -173,12 +175,17 @@ class Agent:
         return jax.tree_util.tree_map(jnp.array, state)
 
     def num_params(self, state: AgentState) -> dict[str, int]:
-        """Trainable parameter counts: actor, critics (all of them), temperature, total."""
+        """Trainable parameter counts: actor, critics (all of them), temperature, total.
+
+        ``log α`` counts only when it is learnt (``autotune_alpha``); target critics
+        are Polyak averages, not trained, and are not counted.
+        """
 
         def count(tree: Params) -> int:
             return int(sum(np.size(x) for x in jax.tree_util.tree_leaves(tree)))
 
-        out = {"actor": count(state.actor), "critics": count(state.critic), "alpha": 1}
+        alpha = int(self.config.autotune_alpha)
+        out = {"actor": count(state.actor), "critics": count(state.critic), "alpha": alpha}
         out["total"] = sum(out.values())
         return out
 
@@ -205,20 +212,54 @@ class Agent:
     def _critic_out(self, critic: Params, x: jax.Array, unit_action: jax.Array, pref: jax.Array):
         return self.critic_net.apply(critic, jnp.concatenate([x, unit_action, pref], axis=-1))
 
-    def q_values(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
-        """Scalarised expected values ``(num_critics, B)`` from critic outputs.
+    def expected_values(self, outputs: jax.Array) -> jax.Array:
+        """Expected values from critic outputs: ``(N, B)`` scalar, ``(N, B, d)`` vector.
 
-        ``pref`` is ``(B, d)``. Categorical outputs use ``E[Z] = Σ softmax·z``;
-        vector outputs are scalarised with ``ωᵀ``.
+        Categorical outputs use ``E[Z] = Σ softmax·z`` (per head for a vector critic).
         """
         c = self.config
         if c.critic_loss == "ce":
-            values = expectation(outputs, self.atoms)  # (N, B) or (N, B, d)
-        else:
-            values = outputs[..., 0] if c.critic_output == "scalar" else outputs
-        if c.critic_output == "vector":
+            return expectation(outputs, self.atoms)
+        return outputs[..., 0] if c.critic_output == "scalar" else outputs
+
+    def q_values(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
+        """Scalarised expected values ``(num_critics, B)`` from critic outputs.
+
+        ``pref`` is ``(B, d)``; vector outputs are scalarised with ``ωᵀ`` (SPEC §2.4).
+        """
+        values = self.expected_values(outputs)
+        if self.config.critic_output == "vector":
             values = jnp.sum(values * pref, axis=-1)
         return values
+
+    def _elementwise_min(self) -> bool:
+        """CAPQL's clipped double Q, a minimum per objective (only a vector critic has one)."""
+        c = self.config
+        return c.double_q == "elementwise" and c.critic_output == "vector"
+
+    def min_q(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
+        """Clipped double-Q value ``(B,)`` the actor maximises.
+
+        ``scalarised``: ``min_n ωᵀQ_n``; ``elementwise`` (vector critic): ``ωᵀ min_n Q_n``
+        with the minimum per objective, as CAPQL's code does.
+        """
+        if self._elementwise_min():
+            return jnp.sum(pref * jnp.min(self.expected_values(outputs), axis=0), axis=-1)
+        return jnp.min(self.q_values(outputs, pref), axis=0)
+
+    def select_target(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
+        """Clipped double Q on target outputs ``(N, B, ...)`` → ``(B, ...)``.
+
+        ``scalarised``: per sample, the whole output of the critic with the lower
+        ``ωᵀ E[Z]`` (SPEC §2). ``elementwise`` (vector critic): per sample and
+        objective, the critic with the lower ``E[Z_i]`` (CAPQL's ``min`` of vector Q).
+        """
+        if self._elementwise_min():
+            pick = jnp.argmin(self.expected_values(outputs), axis=0)  # (B, d)
+        else:
+            pick = jnp.argmin(self.q_values(outputs, pref), axis=0)  # (B,)
+        index = pick.reshape(1, *pick.shape, *([1] * (outputs.ndim - 1 - pick.ndim)))
+        return jnp.take_along_axis(outputs, index, 0)[0]
 
     # --------------------------------------------------------------- acting
     def act(self, state: AgentState, obs: jax.Array, pref: jax.Array) -> jax.Array:
@@ -238,6 +279,29 @@ class Agent:
         )
         return self._to_env(jnp.tanh(mean))
 
+    def explore_parts(
+        self,
+        actor: Params,
+        obs_stats: ObsNormState,
+        key: jax.Array,
+        obs: jax.Array,
+        pref: jax.Array,
+        random: bool,
+    ) -> tuple[ObsNormState, jax.Array, jax.Array]:
+        """:meth:`explore` on just the state leaves it reads and writes.
+
+        Jitting this rather than :meth:`explore` keeps the call from copying the
+        whole state (parameters and optimiser moments) every environment step.
+        """
+        obs_stats = update_obs_norm(obs_stats, obs)
+        key, sub = jax.random.split(key)
+        if random:
+            unit = jax.random.uniform(sub, (self.action_dim,), jnp.float32, -1.0, 1.0)
+        else:
+            x = self._norm_obs(obs_stats, obs)
+            unit, _ = self._policy(actor, x, pref.astype(jnp.float32), sub)
+        return obs_stats, key, self._to_env(unit)
+
     def explore(
         self, state: AgentState, obs: jax.Array, pref: jax.Array, random: bool
     ) -> tuple[AgentState, jax.Array]:
@@ -256,15 +320,10 @@ class Agent:
         Returns:
             ``(state, action (|A|,) in env bounds)``.
         """
-        obs_stats = update_obs_norm(state.obs_stats, obs)
-        key, sub = jax.random.split(state.key)
-        if random:
-            unit = jax.random.uniform(sub, (self.action_dim,), jnp.float32, -1.0, 1.0)
-        else:
-            x = self._norm_obs(obs_stats, obs)
-            unit, _ = self._policy(state.actor, x, pref.astype(jnp.float32), sub)
-        state = state.replace(obs_stats=obs_stats, key=key)
-        return state, self._to_env(unit)
+        obs_stats, key, action = self.explore_parts(
+            state.actor, state.obs_stats, state.key, obs, pref, random
+        )
+        return state.replace(obs_stats=obs_stats, key=key), action
 
     def observe_reward(self, state: AgentState, reward: jax.Array, done: jax.Array) -> AgentState:
         """Update the reward-scale statistics with one step's raw reward ``(d,)``."""
@@ -279,18 +338,21 @@ class Agent:
 
         Returns ``(target, rho)``: for ``ce`` the projected target distribution,
         ``(B, n)`` (scalar) or ``(B, d, n)`` (vector); for ``mse`` the target value,
-        ``(B,)`` or ``(B, d)``. ``rho = ωᵀ r̃`` is ``(B,)``.
+        ``(B,)`` or ``(B, d)``. ``rho = ωᵀ r̃`` is ``(B,)``; ``r̃`` is the scaled
+        reward (SPEC §2.3), or the raw one when ``reward_scaling`` is off.
         """
         c = self.config
         pref = batch.preference
-        r_scaled = scale_rewards(state.reward_stats, batch.reward, c.reward_scale)  # (B, d)
+        if c.reward_scaling:  # r̃_i = v_max^r r_i / max(M_i, 1e-2) (SPEC §2.3)
+            r_scaled = scale_rewards(state.reward_stats, batch.reward, c.reward_scale)  # (B, d)
+        else:  # raw rewards, as CAPQL
+            r_scaled = batch.reward.astype(jnp.float32)
         rho = jnp.sum(pref * r_scaled, axis=-1)  # ρ = ωᵀ r̃
         x_next = self._norm_obs(state.obs_stats, batch.next_obs)
         a_next, logp_next = self._policy(state.actor, x_next, pref, key)  # a' ~ π(·|s', ω)
         out = self._critic_out(state.target_critic, x_next, a_next, pref)  # (N, B, ...)
         # Clipped double Q: per sample, the target critic with the lower expected value.
-        pick = jnp.argmin(self.q_values(out, pref), axis=0)  # (B,)
-        chosen = jnp.take_along_axis(out, pick.reshape(1, -1, *([1] * (out.ndim - 2))), 0)[0]
+        chosen = self.select_target(out, pref)
         alpha = jnp.exp(state.log_alpha)
         # Only termination masks the bootstrap; truncation does not.
         discount = c.gamma * (1.0 - batch.terminated)  # (B,)
@@ -334,7 +396,7 @@ class Agent:
         x = self._norm_obs(state.obs_stats, batch.obs)
         action, logp = self._policy(actor, x, batch.preference, key)
         out = self._critic_out(state.critic, x, action, batch.preference)
-        q = jnp.min(self.q_values(out, batch.preference), axis=0)
+        q = self.min_q(out, batch.preference)
         alpha = jnp.exp(state.log_alpha)
         return jnp.mean(alpha * logp - q), logp
 
@@ -401,10 +463,28 @@ class Agent:
 
 @functools.lru_cache(maxsize=16)
 def compiled(agent: Agent) -> dict[str, Any]:
-    """Jitted versions of the agent's pure functions, compiled once per agent."""
+    """Jitted versions of the agent's pure functions, compiled once per agent.
+
+    ``explore`` and ``observe_reward`` jit only the leaves they touch and put them
+    back into the state on the host, so a per-step call moves kilobytes, not the
+    whole state; ``train_step`` donates the state it replaces.
+    """
+    explore_parts = jax.jit(agent.explore_parts, static_argnames="random")
+    reward_update = jax.jit(update_reward_scale, static_argnums=3)
+
+    def explore(state: AgentState, obs, pref, random: bool):
+        obs_stats, key, action = explore_parts(
+            state.actor, state.obs_stats, state.key, obs, pref, random=random
+        )
+        return state.replace(obs_stats=obs_stats, key=key), action
+
+    def observe_reward(state: AgentState, reward, done) -> AgentState:
+        stats = reward_update(state.reward_stats, reward, done, agent.config.gamma)
+        return state.replace(reward_stats=stats)
+
     return {
-        "explore": jax.jit(agent.explore, static_argnames="random"),
-        "observe_reward": jax.jit(agent.observe_reward),
+        "explore": explore,
+        "observe_reward": observe_reward,
         "train_step": jax.jit(agent.train_step, donate_argnums=0),
         "act": jax.jit(agent.act),
     }

@@ -68,7 +68,9 @@ class Scaler(nn.Module):
 class Embedder(nn.Module):
     """Append ``c_shift``, ℓ2-normalise, HyperDense to ``width``, Scaler, ℓ2-normalise.
 
-    With ``feature_norm=False`` it is a plain linear layer with bias.
+    With ``feature_norm=False`` the two ℓ2 normalisations are dropped (the shift
+    column then acts as a bias input); the HyperDense layer and Scaler stay, so
+    weight normalisation still applies.
     """
 
     width: int
@@ -77,21 +79,21 @@ class Embedder(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:  # noqa: D102
-        if not self.feature_norm:
-            return nn.Dense(self.width)(x)
         shift = jnp.full((*x.shape[:-1], 1), self.c_shift, dtype=x.dtype)
-        x = l2_normalize(jnp.concatenate([x, shift], axis=-1))
+        x = jnp.concatenate([x, shift], axis=-1)
+        if self.feature_norm:
+            x = l2_normalize(x)
         x = HyperDense(self.width)(x)
         s = (2.0 / self.width) ** 0.5
         x = Scaler(self.width, s, s)(x)
-        return l2_normalize(x)
+        return l2_normalize(x) if self.feature_norm else x
 
 
 class Block(nn.Module):
     """SimbaV2 residual block with LERP: ``x ← ℓ2(x + α ⊙ (ℓ2(W₂(ReLU(s ⊙ W₁x) + ε)) − x))``.
 
-    With ``feature_norm=False``: ``x ← x + W₂ ReLU(W₁ x)`` (linear layers with bias,
-    no normalisation of features).
+    With ``feature_norm=False`` it is a plain residual block without any ℓ2 of
+    features: ``x ← x + W₂ ReLU(s ⊙ W₁ x)`` (same HyperDense layers and Scaler, no LERP).
     """
 
     width: int
@@ -101,13 +103,14 @@ class Block(nn.Module):
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:  # noqa: D102
         h = self.width
-        if not self.feature_norm:
-            return x + nn.Dense(h)(nn.relu(nn.Dense(4 * h)(x)))
         y = HyperDense(4 * h)(x)
         s = (2.0 / h) ** 0.5 / 2.0
         y = Scaler(4 * h, s, s)(y)
         y = nn.relu(y) + L2_EPS
-        y = l2_normalize(HyperDense(h)(y))
+        y = HyperDense(h)(y)
+        if not self.feature_norm:
+            return x + y
+        y = l2_normalize(y)
         alpha = Scaler(h, 1.0 / (self.num_blocks + 1), 1.0 / h**0.5)
         return l2_normalize(x + alpha(y - x))
 
@@ -116,17 +119,14 @@ class HyperHead(nn.Module):
     """Output head: HyperDense h→h, Scaler(1, 1), HyperDense h→out plus a bias.
 
     The last projection is hyperspherical with a separate bias, as in SimbaV2's
-    output layers. With ``feature_norm=False`` it is Dense h→h, ReLU, Dense h→out.
+    output layers. It normalises no features, so ``feature_norm`` does not change it.
     """
 
     width: int
     features: int
-    feature_norm: bool = True
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:  # noqa: D102
-        if not self.feature_norm:
-            return nn.Dense(self.features)(nn.relu(nn.Dense(self.width)(x)))
         x = HyperDense(self.width)(x)
         x = Scaler(self.width, 1.0, 1.0)(x)
         x = HyperDense(self.features)(x)

@@ -24,9 +24,9 @@ def _trunk(architecture: str, width: int, blocks: int, c_shift: float, feature_n
     return MLPTrunk(width, blocks)
 
 
-def _head(architecture: str, width: int, features: int, feature_norm: bool):
+def _head(architecture: str, width: int, features: int):
     if architecture == "simba":
-        return HyperHead(width, features, feature_norm)
+        return HyperHead(width, features)
     return nn.Dense(features)
 
 
@@ -43,8 +43,8 @@ class Actor(nn.Module):
     @nn.compact
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:  # noqa: D102
         z = _trunk(self.architecture, self.width, self.blocks, self.c_shift, self.feature_norm)(x)
-        mean = _head(self.architecture, self.width, self.action_dim, self.feature_norm)(z)
-        raw = _head(self.architecture, self.width, self.action_dim, self.feature_norm)(z)
+        mean = _head(self.architecture, self.width, self.action_dim)(z)
+        raw = _head(self.architecture, self.width, self.action_dim)(z)
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (1.0 + jnp.tanh(raw))
         return mean, log_std
 
@@ -69,7 +69,7 @@ class Critic(nn.Module):
         size = 1
         for n in self.output_shape:
             size *= n
-        out = _head(self.architecture, self.width, size, self.feature_norm)(z)
+        out = _head(self.architecture, self.width, size)(z)
         return out.reshape(*out.shape[:-1], *self.output_shape)
 
 

@@ -243,6 +243,9 @@ class Trainer:
         metrics = None
         try:
             with _sigterm_as_interrupt():
+                if c.eval_at_start and self.step == 0 and not self.rows:
+                    self.evaluate(0.0, 0.0)  # the untrained policy: the curve's first point
+                    interval_start = time.perf_counter()
                 while self.step < c.steps:
                     # ---- episode boundary: the only place a checkpoint is consistent
                     if self.step >= next_ckpt:

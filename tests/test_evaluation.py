@@ -53,10 +53,12 @@ def test_evaluator_is_deterministic_and_thread_independent():
     def policy(obs, prefs):
         return np.sin(obs[:, :6] + prefs[:, :1])
 
-    a = evaluate_front("momba/HalfCheetah-v4", policy, num_preferences=4, episodes=1, seed=0,
-                       num_threads=1)
-    b = evaluate_front("momba/HalfCheetah-v4", policy, num_preferences=4, episodes=1, seed=0,
-                       num_threads=2)
+    a = evaluate_front(
+        "momba/HalfCheetah-v4", policy, num_preferences=4, episodes=1, seed=0, num_threads=1
+    )
+    b = evaluate_front(
+        "momba/HalfCheetah-v4", policy, num_preferences=4, episodes=1, seed=0, num_threads=2
+    )
     np.testing.assert_array_equal(a.episode_returns, b.episode_returns)
     c = evaluate_front("momba/HalfCheetah-v4", policy, num_preferences=4, episodes=1, seed=1)
     assert not np.array_equal(a.episode_returns, c.episode_returns)

@@ -169,3 +169,10 @@ def test_cli_evaluate_writes_front(tmp_path):
     assert result["step"] == 150 and result["hv"] >= 0
     saved = np.load(out / "evaluations" / "step_000000150-p3-e1-s0.npz")
     assert saved["returns"].shape == (3, 2)
+
+
+def test_trains_on_an_mo_gymnasium_env(tiny):
+    result = train(tiny(env_id="mo-hopper-v5", steps=200, eval_every=200), progress=False)
+    assert [r["step"] for r in result.rows] == [0, 200]
+    assert result.front.returns.shape == (4, 3)  # mo-hopper-v5: forward, jump, energy
+    assert np.isfinite(result.rows[-1]["critic_loss"])

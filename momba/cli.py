@@ -168,8 +168,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     from momba.agent import compiled
     from momba.evaluation import equally_spaced_preferences, evaluate_front
+    from momba.training.files import atomic_savez, atomic_write
     from momba.training.loop import load_agent
-    from momba.training.run_folder import _atomic_write
 
     config, agent, state, step = load_agent(args.run_dir)
     act = compiled(agent)["act"]
@@ -187,8 +187,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     out_dir = Path(args.run_dir) / "evaluations"
     out_dir.mkdir(exist_ok=True)
     stem = f"step_{step:09d}-p{args.eval_prefs}-e{args.eval_episodes}-s{args.seed}"
-    np.savez(out_dir / f"{stem}.npz", **front.to_arrays())
-    _atomic_write(out_dir / f"{stem}.json", json.dumps({"step": step, **metrics}).encode())
+    atomic_savez(out_dir / f"{stem}.npz", front.to_arrays())
+    atomic_write(out_dir / f"{stem}.json", json.dumps({"step": step, **metrics}).encode())
     print(json.dumps({"step": step, **metrics}))
     return 0
 

@@ -57,9 +57,10 @@ def plot_front(
     fig.colorbar(sc, ax=axes[0].tolist(), label="ω₁")
     if title:
         fig.suptitle(title)
+    from momba.training.files import atomic_open
+
     path = Path(path)
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    fig.savefig(tmp, dpi=120, bbox_inches="tight")
+    with atomic_open(path) as f:
+        fig.savefig(f, format=path.suffix.lstrip(".") or "png", dpi=120, bbox_inches="tight")
     plt.close(fig)
-    tmp.replace(path)
     return path

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
+
+from momba.training.files import atomic_open
 
 #: Version of the checkpoint and run-folder layout; bump on incompatible change.
 FORMAT_VERSION = 1
@@ -60,16 +61,11 @@ def unflatten_state(template: Any, arrays: dict[str, np.ndarray], where: str) ->
 
 def save_checkpoint(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
     """Write ``arrays`` and ``meta`` (JSON) atomically to ``path``."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
     payload = dict(arrays)
     meta = {"format_version": FORMAT_VERSION, **meta}
     payload["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    with open(tmp, "wb") as f:
+    with atomic_open(path) as f:  # streamed: the buffer can be gigabytes
         np.savez(f, **payload)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def load_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

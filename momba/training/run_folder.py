@@ -18,13 +18,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from momba.training.checkpoint import CHECKPOINT_NAME, FORMAT_VERSION
+from momba.training.files import atomic_savez, atomic_write
 
 #: Columns of ``metrics.csv``, in order. Losses are those of the last update before
 #: the evaluation (empty before learning starts). ``sps``: environment steps per second
@@ -49,15 +49,6 @@ METRIC_COLUMNS = (
 
 class RunFolderError(ValueError):
     """A folder that cannot be used for this run."""
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 class RunFolder:
@@ -103,7 +94,7 @@ class RunFolder:
             )
         self.fronts_dir.mkdir(parents=True, exist_ok=True)
         record = {"momba_format": FORMAT_VERSION, "momba_version": version, "config": config_dict}
-        _atomic_write(self.config_path, json.dumps(record, indent=2, sort_keys=True).encode())
+        atomic_write(self.config_path, json.dumps(record, indent=2, sort_keys=True).encode())
 
     def read_config(self) -> dict[str, Any]:
         """The stored config dict; raise a one-line error for a foreign or old folder."""
@@ -129,7 +120,7 @@ class RunFolder:
         writer.writeheader()
         for row in rows:
             writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in METRIC_COLUMNS})
-        _atomic_write(self.metrics_path, buf.getvalue().encode())
+        atomic_write(self.metrics_path, buf.getvalue().encode())
 
     def read_metrics(self) -> list[dict[str, float]]:
         """Rows of ``metrics.csv`` as floats (empty cells become NaN)."""
@@ -144,10 +135,8 @@ class RunFolder:
     def write_front(self, step: int, arrays: dict[str, np.ndarray]) -> Path:
         """Store the raw arrays of the evaluation at ``step`` (atomic)."""
         self.fronts_dir.mkdir(parents=True, exist_ok=True)
-        buf = io.BytesIO()
-        np.savez(buf, **arrays)
         path = self.front_path(step)
-        _atomic_write(path, buf.getvalue())
+        atomic_savez(path, arrays)
         return path
 
     def read_front(self, step: int | None = None) -> dict[str, np.ndarray]:

@@ -30,7 +30,7 @@ from tqdm.auto import tqdm
 from momba.agent import Agent, ReplayBuffer, compiled
 from momba.config import Config, from_dict
 from momba.envs import make_batched_env, make_env
-from momba.evaluation import FrontEvaluation, evaluate_front, front_metrics
+from momba.evaluation import FrontEvaluation, evaluate_front
 from momba.evaluation.preferences import equally_spaced_preferences
 from momba.training.checkpoint import (
     flatten_state,
@@ -198,7 +198,7 @@ class Trainer:
         self.wall_s += eval_s
         row = {
             "step": self.step,
-            **front_metrics(front.returns, front.preferences),
+            **front.metrics(),
             "episodes": self.episodes,
             "sps": round(sps, 3),
             "wall_s": round(self.wall_s + seconds, 3),

@@ -19,6 +19,9 @@ Architecture = Literal["simba", "mlp"]
 CriticLoss = Literal["ce", "mse"]
 CriticOutput = Literal["scalar", "vector"]
 PreferenceSampling = Literal["episode", "step"]
+
+#: Training algorithms: momba's agent and the morl-baselines methods of ``momba[baselines]``.
+ALGOS: tuple[str, ...] = ("momba", "capql-mb", "gpi-ls", "pgmorl")
 DoubleQ = Literal["scalarised", "elementwise"]
 
 
@@ -117,6 +120,9 @@ class Config:
         eval_episodes: episodes per evaluation preference (SPEC §4: 5).
         checkpoint_every: write a checkpoint every this many steps (and at the end).
         eval_at_start: also evaluate the untrained policy at step 0.
+        algo: the training algorithm: ``momba`` (this package's agent, configured by
+            ``agent``) or a baseline of :data:`ALGOS` (``momba[baselines]``).
+        label: the variant name that reports group runs by (a preset's name by default).
         agent: the agent's hyperparameters.
     """
 
@@ -130,6 +136,8 @@ class Config:
     eval_episodes: int = 5
     checkpoint_every: int = 10_000
     eval_at_start: bool = True
+    algo: str = "momba"
+    label: str = "momba"
     agent: AgentConfig = AgentConfig()
 
     def to_dict(self) -> dict[str, Any]:
@@ -177,6 +185,12 @@ class Config:
             raise ValueError(f"agent.gamma={a.gamma} is invalid; allowed: a number in [0, 1]")
         if not 0.0 < a.tau <= 1.0:
             raise ValueError(f"agent.tau={a.tau} is invalid; allowed: a number in (0, 1]")
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo={self.algo!r} is unknown; allowed: {', '.join(ALGOS)}")
+        if not self.label or any(c in self.label for c in '/\\'):
+            raise ValueError(
+                f"label={self.label!r} is invalid; allowed: a non-empty name without slashes"
+            )
         if self.eval_prefs < 2:
             raise ValueError(f"eval_prefs={self.eval_prefs} is invalid; allowed: an integer >= 2")
         return self
@@ -433,7 +447,7 @@ def preset(name: str) -> Config:
     """
     if name not in _PRESETS:
         raise ValueError(f"unknown preset {name!r}; allowed: {', '.join(_PRESETS)}")
-    config = Config()
+    config = Config(label=name)
     for key, value in _PRESETS[name][1].items():
         config = override(config, key, value)
     return config

@@ -206,8 +206,10 @@ def flat_config(config: Config) -> dict[str, Any]:
 
 
 def changed(name: str) -> set[str]:
+    """Config fields a preset changes relative to ``momba`` (its label aside)."""
     base, other = flat_config(preset("momba")), flat_config(preset(name))
-    return {k for k in base if base[k] != other[k]}
+    assert other["label"] == name
+    return {k for k in base if base[k] != other[k] and k != "label"}
 
 
 # --------------------------------------------------------------------- presets

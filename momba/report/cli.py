@@ -1,0 +1,101 @@
+"""The ``momba report`` subcommand: ``add_parser`` registers it, ``run`` executes it.
+
+``momba/cli.py`` wires them in::
+
+    from momba import report
+    report.add_parser(sub)             # sub = parser.add_subparsers(...)
+    commands["report"] = report.run
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from momba.report.stats import DEFAULT_REPS, DEFAULT_SEED
+
+
+def add_parser(subparsers) -> None:
+    """Register ``report RESULTS_ROOT [--out DIR] [--reference LABEL] ...`` on ``subparsers``.
+
+    Args:
+        subparsers: the object ``argparse.ArgumentParser.add_subparsers`` returned.
+    """
+    p = subparsers.add_parser(
+        "report",
+        help="tables and figures from finished run folders (nothing is re-run)",
+        description="Read every run folder under RESULTS_ROOT and write a Markdown report "
+        "with per-task and aggregate IQMs (95%% stratified-bootstrap CIs, rliable), training "
+        "curves, Pareto fronts, the normalisation ablation (Shapley values) and the "
+        "critic-size study.",
+    )
+    p.add_argument("root", type=Path, metavar="RESULTS_ROOT", help="folder searched for runs")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="REPORT_DIR",
+        help="report folder (default RESULTS_ROOT/report); an earlier report there is replaced",
+    )
+    p.add_argument(
+        "--reference",
+        default="momba",
+        metavar="LABEL",
+        help="variant whose mean final score normalises each task (default %(default)s)",
+    )
+    p.add_argument(
+        "--reps",
+        type=int,
+        default=DEFAULT_REPS,
+        help="bootstrap replications per interval (default %(default)s)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=DEFAULT_SEED,
+        help="bootstrap seed (default %(default)s)",
+    )
+    p.add_argument(
+        "--include-incomplete",
+        action="store_true",
+        help="use unfinished runs too, at the last step all seeds of a group reached",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the report described by ``args``; return the exit status (0).
+
+    Raises:
+        ValueError: one line, for a user-input error (no run folders, unknown
+            reference label, bad ``--reps`` or ``--out``).
+    """
+    from momba.report.page import write_report
+
+    out = args.out if args.out is not None else args.root / "report"
+    page = write_report(
+        args.root,
+        out,
+        reference=args.reference,
+        reps=args.reps,
+        seed=args.seed,
+        include_incomplete=args.include_incomplete,
+    )
+    print(page)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``report`` alone (``python -m momba.report.cli``), as ``momba`` would."""
+    parser = argparse.ArgumentParser(prog="momba")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["report", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return run(args)
+    except ValueError as e:
+        print(f"momba: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,263 @@
+"""Reading run folders into groups of seeds: what the report is computed from.
+
+A *run folder* is any folder under the results root holding a ``config.json``
+with a ``"momba_format"`` key; it is read with :class:`momba.training.run_folder.RunFolder`
+only (nothing is ever re-run). Runs are grouped by ``(env_id, label)``, the seeds
+of a group are ``config.seed``, and a run is *finished* when its last evaluation
+is at its configured budget ``config.steps``. Unfinished runs are left out by
+default (and listed); a group's *final* evaluation is the largest step that all
+of its runs evaluated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from momba.training.run_folder import RunFolder
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """One run folder's results.
+
+    Attributes:
+        path: the run folder.
+        env_id: ``config.env_id``.
+        label: ``config.label``, the variant name (a preset's name by default).
+        algo: ``config.algo`` (``momba`` or a baseline).
+        seed: ``config.seed``.
+        budget: ``config.steps``, the environment steps the run was asked for.
+        steps: ``(m,)`` environment steps of the evaluations (rows of ``metrics.csv``).
+        hv: ``(m,)`` hypervolume at each evaluation (objective units to the power d).
+        eum: ``(m,)`` expected utility at each evaluation (objective units).
+        config: the stored config dict.
+    """
+
+    path: Path
+    env_id: str
+    label: str
+    algo: str
+    seed: int
+    budget: int
+    steps: np.ndarray
+    hv: np.ndarray
+    eum: np.ndarray
+    config: dict[str, Any]
+
+    @property
+    def last_step(self) -> int | None:
+        """Step of the latest evaluation, ``None`` before the first."""
+        return int(self.steps[-1]) if len(self.steps) else None
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run evaluated at its budget."""
+        return self.last_step is not None and self.last_step >= self.budget
+
+    def front(self, step: int) -> dict[str, np.ndarray] | None:
+        """The raw front arrays evaluated at ``step`` (``None`` if that file is missing)."""
+        folder = RunFolder(self.path)
+        if not folder.front_path(step).is_file():
+            return None
+        return folder.read_front(step)
+
+
+@dataclasses.dataclass(frozen=True)
+class Group:
+    """The seeds of one variant on one task, aligned on their common evaluation steps.
+
+    Attributes:
+        env_id: the task.
+        label: the variant.
+        runs: the runs, sorted by seed.
+        steps: ``(T,)`` steps evaluated by every run, increasing.
+        hv: ``(num_seeds, T)`` hypervolume of each run at each common step.
+        eum: ``(num_seeds, T)`` expected utility of each run at each common step.
+    """
+
+    env_id: str
+    label: str
+    runs: tuple[Run, ...]
+    steps: np.ndarray
+    hv: np.ndarray
+    eum: np.ndarray
+
+    @property
+    def seeds(self) -> list[int]:  # noqa: D102
+        return [r.seed for r in self.runs]
+
+    @property
+    def final_step(self) -> int:
+        """The largest step every run of the group evaluated."""
+        return int(self.steps[-1])
+
+    @property
+    def algo(self) -> str:
+        """The runs' algorithm(s), joined by ``+`` if they differ."""
+        return "+".join(sorted({r.algo for r in self.runs}))
+
+    def final(self, metric: str) -> np.ndarray:
+        """``(num_seeds,)`` final ``hv`` or ``eum`` of each seed (at :attr:`final_step`)."""
+        return getattr(self, metric)[:, -1]
+
+
+@dataclasses.dataclass
+class Collection:
+    """Everything read from one results root.
+
+    Attributes:
+        root: the results root.
+        runs: every run folder found, sorted by path.
+        left_out: runs not in any group (unfinished, or no evaluation yet).
+        groups: ``{(env_id, label): Group}``.
+        notes: human-readable remarks for the report (skipped groups, ...).
+        include_incomplete: whether unfinished runs were kept in their groups.
+    """
+
+    root: Path
+    runs: list[Run]
+    left_out: list[Run]
+    groups: dict[tuple[str, str], Group]
+    notes: list[str]
+    include_incomplete: bool = False
+
+    @property
+    def env_ids(self) -> list[str]:
+        """Tasks with at least one group, sorted."""
+        return sorted({env for env, _ in self.groups})
+
+    @property
+    def labels(self) -> list[str]:
+        """Labels of every run found (grouped or not), sorted."""
+        return sorted({r.label for r in self.runs})
+
+
+def find_run_folders(root: str | Path) -> list[Path]:
+    """Every folder under ``root`` (itself included) holding a momba ``config.json``.
+
+    A ``config.json`` counts when it is a JSON object with a ``"momba_format"`` key,
+    whatever its version (:func:`read_run` then refuses a foreign version).
+    """
+    root = Path(root)
+    found = []
+    for path in sorted(root.rglob("config.json")):
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(record, dict) and "momba_format" in record:
+            found.append(path.parent)
+    return found
+
+
+def read_run(path: str | Path) -> Run:
+    """Read one run folder (config and ``metrics.csv``).
+
+    Raises:
+        momba.training.run_folder.RunFolderError: one line, for a folder of another
+            format version.
+    """
+    folder = RunFolder(path)
+    config = folder.read_config()
+    rows = [r for r in folder.read_metrics() if np.isfinite(r.get("step", np.nan))]
+    rows.sort(key=lambda r: r["step"])
+
+    def column(name: str) -> np.ndarray:
+        return np.array([r.get(name, np.nan) for r in rows], dtype=np.float64)
+
+    return Run(
+        path=folder.path,
+        env_id=str(config.get("env_id", "?")),
+        label=str(config.get("label", "momba")),
+        algo=str(config.get("algo", "momba")),
+        seed=int(config.get("seed", 0)),
+        budget=int(config.get("steps", 0)),
+        steps=column("step").astype(np.int64),
+        hv=column("hv"),
+        eum=column("eum"),
+        config=config,
+    )
+
+
+def _group(env_id: str, label: str, runs: list[Run], notes: list[str]) -> Group | None:
+    runs = sorted(runs, key=lambda r: r.seed)
+    common: set[int] | None = None
+    for r in runs:
+        ok = {int(s) for s, h, e in zip(r.steps, r.hv, r.eum, strict=True) if np.isfinite(h + e)}
+        common = ok if common is None else common & ok
+    if not common:
+        notes.append(
+            f"{env_id} / {label}: seeds {[r.seed for r in runs]} share no evaluation step; "
+            "group skipped"
+        )
+        return None
+    steps = np.array(sorted(common), dtype=np.int64)
+
+    def matrix(metric: str) -> np.ndarray:
+        rows = []
+        for r in runs:
+            where = {int(s): i for i, s in enumerate(r.steps)}
+            rows.append(getattr(r, metric)[[where[int(s)] for s in steps]])
+        return np.array(rows, dtype=np.float64)
+
+    budgets = {r.budget for r in runs}
+    if len(budgets) > 1 or steps[-1] < max(budgets):
+        notes.append(
+            f"{env_id} / {label}: final step {int(steps[-1])} (the largest step common to "
+            f"seeds {[r.seed for r in runs]}; budgets {sorted(budgets)})"
+        )
+    return Group(env_id, label, tuple(runs), steps, matrix("hv"), matrix("eum"))
+
+
+def collect(root: str | Path, include_incomplete: bool = False) -> Collection:
+    """Read and group every run folder under ``root``.
+
+    Args:
+        root: the results root (searched recursively).
+        include_incomplete: keep unfinished runs in their groups (the group's final
+            step is then the largest step all its seeds reached); by default they
+            are left out and listed.
+
+    Raises:
+        ValueError: one line, when ``root`` is not a folder, holds no run folder,
+            holds a folder of another format version, or holds two runs of the
+            same ``(env_id, label, seed)``.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise ValueError(f"RESULTS_ROOT {root} is not a folder; allowed: a folder of run folders")
+    paths = find_run_folders(root)
+    if not paths:
+        raise ValueError(
+            f"no run folders under {root}; allowed: a folder holding run folders "
+            "(folders with a momba config.json, e.g. made by `momba train`)"
+        )
+    runs = [read_run(p) for p in paths]
+    seen: dict[tuple[str, str, int], Run] = {}
+    for r in runs:
+        key = (r.env_id, r.label, r.seed)
+        if key in seen:
+            raise ValueError(
+                f"run folders {seen[key].path} and {r.path} are both {r.env_id} / {r.label} / "
+                f"seed {r.seed}; allowed: one run folder per (env, label, seed)"
+            )
+        seen[key] = r
+    notes: list[str] = []
+    left_out = []
+    kept: dict[tuple[str, str], list[Run]] = {}
+    for r in runs:
+        if r.last_step is None or not (r.finished or include_incomplete):
+            left_out.append(r)
+        else:
+            kept.setdefault((r.env_id, r.label), []).append(r)
+    groups = {}
+    for (env_id, label), members in sorted(kept.items()):
+        group = _group(env_id, label, members, notes)
+        if group is not None:
+            groups[(env_id, label)] = group
+    return Collection(root, runs, left_out, groups, notes, include_incomplete)

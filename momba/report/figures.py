@@ -1,0 +1,257 @@
+"""The report's figures (matplotlib, Agg backend), each written as PNG and PDF.
+
+Every function takes numbers already computed by :mod:`momba.report.tables` and
+a path *stem* (no suffix); it writes ``stem.png`` and ``stem.pdf`` and returns
+both paths. Colours follow the variant, the same in every figure (the reference
+is black).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from momba.report.tables import Analysis, CriticSizeRow, NormAblation
+
+#: Resolution of the PNG files.
+DPI = 150
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, stem: Path) -> list[Path]:
+    plt = _pyplot()
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for suffix in (".png", ".pdf"):
+        path = stem.with_suffix(suffix)
+        fig.savefig(path, dpi=DPI, bbox_inches="tight")
+        paths.append(path)
+    plt.close(fig)
+    return paths
+
+
+def colours(labels: Sequence[str], reference: str) -> dict[str, tuple[float, ...]]:
+    """A fixed colour per label: black for the reference, ``tab20`` for the others."""
+    plt = _pyplot()
+    cmap = plt.get_cmap("tab20")
+    others = [label for label in labels if label != reference]
+    out = {label: cmap(i % 20) for i, label in enumerate(others)}
+    out[reference] = (0.0, 0.0, 0.0, 1.0)
+    return out
+
+
+def plot_curves(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
+    """HV and EUM against environment steps on one task, one line per variant.
+
+    Lines are the IQM over seeds at each evaluation step common to a variant's
+    seeds, bands its 95% stratified-bootstrap interval.
+    """
+    plt = _pyplot()
+    labels = [label for label in analysis.labels if (env_id, label) in analysis.groups]
+    colour = colours(analysis.labels, analysis.reference)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, metric, name in zip(
+        axes, ("hv", "eum"), ("hypervolume", "expected utility"), strict=True
+    ):
+        for label in labels:
+            gs = analysis.groups[(env_id, label)]
+            est = getattr(gs, metric)
+            x = gs.group.steps
+            y = np.array([e.point for e in est])
+            lo = np.array([e.low for e in est])
+            hi = np.array([e.high for e in est])
+            width = 2.0 if label == analysis.reference else 1.2
+            n = len(gs.group.runs)
+            ax.plot(x, y, color=colour[label], lw=width, label=f"{label} (n={n})")
+            ax.fill_between(x, lo, hi, color=colour[label], alpha=0.15, lw=0)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(f"{name} (IQM over seeds)")
+        ax.grid(alpha=0.3)
+    axes[1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
+    fig.suptitle(f"{env_id}: training curves (IQM, 95% CI)")
+    return _save(fig, stem)
+
+
+def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
+    """Final fronts of every variant on one task, all seeds overlaid (one colour per seed).
+
+    Points are the ``returns`` of each seed's evaluation at its group's final step
+    (one point per evaluation preference, objectives' undiscounted returns).
+    Two objectives give one panel per variant; ``d`` objectives give one row per
+    variant with a panel per pair of objectives. Axes are shared.
+    """
+    plt = _pyplot()
+    from momba.evaluation.metrics import pareto_front
+
+    fronts: dict[str, list[tuple[int, np.ndarray]]] = {}
+    for label in analysis.labels:
+        gs = analysis.groups.get((env_id, label))
+        if gs is None:
+            continue
+        for run in gs.group.runs:
+            arrays = run.front(gs.group.final_step)
+            if arrays is None:
+                analysis.notes.append(
+                    f"{run.path}: no front file for step {gs.group.final_step}; not plotted"
+                )
+                continue
+            fronts.setdefault(label, []).append((run.seed, np.asarray(arrays["returns"], float)))
+    if not fronts:
+        return []
+    d = next(iter(fronts.values()))[0][1].shape[1]
+    pairs = [(i, j) for i in range(d) for j in range(i + 1, d)]
+    if len(pairs) == 1:
+        cols = min(4, len(fronts))
+        rows = math.ceil(len(fronts) / cols)
+        cells = [(label, pairs[0], k) for k, label in enumerate(fronts)]
+    else:
+        cols, rows = len(pairs), len(fronts)
+        cells = [
+            (label, pair, r * cols + c)
+            for r, label in enumerate(fronts)
+            for c, pair in enumerate(pairs)
+        ]
+    share = "all" if len(pairs) == 1 else "col"  # a column per pair of objectives
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(3.4 * cols, 3.0 * rows), squeeze=False, sharex=share, sharey=share
+    )
+    flat = axes.ravel()
+    cmap = plt.get_cmap("viridis")
+    for label, (i, j), k in cells:
+        ax = flat[k]
+        runs = fronts[label]
+        for s, (_, returns) in enumerate(runs):
+            c = cmap(s / max(1, len(runs) - 1))
+            ax.scatter(returns[:, i], returns[:, j], s=6, color=c, alpha=0.5, lw=0)
+            nd = pareto_front(returns)
+            ax.scatter(nd[:, i], nd[:, j], s=12, facecolors="none", edgecolors=[c], lw=0.6)
+        ax.set_title(f"{label} ({len(runs)} seeds)", fontsize=9)
+        ax.set_xlabel(f"objective {i + 1}", fontsize=8)
+        ax.set_ylabel(f"objective {j + 1}", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in flat[len(cells) :]:
+        ax.set_visible(False)
+    fig.suptitle(
+        f"{env_id}: final fronts, all seeds overlaid (colour = seed, rings = non-dominated)"
+    )
+    fig.tight_layout()
+    return _save(fig, stem)
+
+
+def plot_aggregate(analysis: Analysis, stem: Path) -> list[Path]:
+    """Aggregate normalised HV and EUM per variant: IQM dots with 95% interval bars."""
+    plt = _pyplot()
+    colour = colours(analysis.labels, analysis.reference)
+    rows = max(len(analysis.aggregate[m]) for m in ("hv", "eum"))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 0.35 * rows + 1.2), squeeze=False)
+    for ax, metric in zip(axes[0], ("hv", "eum"), strict=True):
+        entries = analysis.aggregate[metric]
+        for y, row in enumerate(entries):
+            e = row.estimate
+            ax.errorbar(
+                e.point,
+                y,
+                xerr=[[e.point - e.low], [e.high - e.point]],
+                fmt="o",
+                color=colour[row.label],
+                capsize=3,
+            )
+        ax.set_yticks(range(len(entries)), [r.label for r in entries], fontsize=8)
+        ax.invert_yaxis()
+        ax.axvline(1.0, color="grey", lw=0.8, ls="--")
+        ax.set_xlabel(f"normalised {metric.upper()} (IQM, 95% CI)")
+        ax.grid(alpha=0.3, axis="x")
+    fig.suptitle(f"Aggregate over tasks, normalised by {analysis.reference!r}")
+    fig.tight_layout()
+    return _save(fig, stem)
+
+
+def plot_shapley(ablation: NormAblation, stem: Path) -> list[Path]:
+    """Left: normalised HV of the eight FN/ON/WN cells; right: each component's Shapley value."""
+    plt = _pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6), width_ratios=[1.6, 1])
+    cells = sorted(ablation.cells.items(), key=lambda kv: (len(kv[1][0]), sorted(kv[1][0])))
+    for x, (_, (_, score)) in enumerate(cells):
+        e = score.estimate
+        left.bar(x, e.point, color="tab:blue", alpha=0.8)
+        left.errorbar(
+            x, e.point, yerr=[[e.point - e.low], [e.high - e.point]], color="k", capsize=3
+        )
+    left.set_xticks(
+        range(len(cells)),
+        [f"{name}\n{'+'.join(sorted(on)) or 'none'}" for name, (on, _) in cells],
+        fontsize=7,
+    )
+    left.set_ylabel("normalised HV (IQM, 95% CI)")
+    left.grid(alpha=0.3, axis="y")
+    players = list(ablation.shapley)
+    for x, p in enumerate(players):
+        e = ablation.shapley[p]
+        right.bar(x, e.point, color="tab:orange", alpha=0.8)
+        right.errorbar(
+            x, e.point, yerr=[[e.point - e.low], [e.high - e.point]], color="k", capsize=3
+        )
+        share = ablation.share(p)
+        if np.isfinite(share):
+            right.annotate(
+                f"{100 * share:.0f}%", (x, e.point), ha="center", va="bottom", fontsize=8
+            )
+    right.set_xticks(range(len(players)), players)
+    right.axhline(0.0, color="grey", lw=0.8)
+    right.set_ylabel("Shapley value (normalised HV)")
+    right.grid(alpha=0.3, axis="y")
+    fig.suptitle(f"Normalisation ablation over {len(ablation.tasks)} task(s)")
+    fig.tight_layout()
+    return _save(fig, stem)
+
+
+def plot_critic_size(rows: Sequence[CriticSizeRow], stem: Path) -> list[Path]:
+    """Final aggregate normalised HV against critic width, one line per architecture × loss."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    cells: dict[tuple[str, str], list[CriticSizeRow]] = {}
+    for row in rows:
+        cells.setdefault((row.architecture, row.loss), []).append(row)
+    markers = {"simba": "o", "mlp": "s"}
+    styles = {"ce": "-", "mse": "--"}
+    for (arch, loss), members in sorted(cells.items()):
+        members = sorted(members, key=lambda r: r.width)
+        x = np.array([r.width for r in members])
+        y = np.array([r.estimate.point for r in members])
+        err = np.array(
+            [
+                [r.estimate.point - r.estimate.low for r in members],
+                [r.estimate.high - r.estimate.point for r in members],
+            ]
+        )
+        ax.errorbar(
+            x,
+            y,
+            yerr=err,
+            marker=markers.get(arch, "^"),
+            ls=styles.get(loss, ":"),
+            capsize=3,
+            label=f"{arch} / {loss}",
+        )
+    widths = sorted({r.width for r in rows})
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(widths, [str(w) for w in widths])
+    ax.set_xlabel("critic width (hidden units)")
+    ax.set_ylabel("normalised HV (IQM, 95% CI)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Critic-size study")
+    fig.tight_layout()
+    return _save(fig, stem)

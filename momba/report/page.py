@@ -1,0 +1,492 @@
+"""Writing the report folder: ``report.md``, the tables as CSV and JSON, the figures.
+
+Layout of ``REPORT_DIR``::
+
+    report.md                the page: every table inline, every figure linked
+    report.json              settings, notes and every table (lists of records)
+    tables/NAME.csv          one CSV per table (see :data:`TABLES`)
+    figures/NAME.png, .pdf   the figures
+
+The report is deterministic: the same run folders give byte-identical tables
+(fixed bootstrap seed, no timestamps).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from momba.report import figures, stats
+from momba.report.collect import collect
+from momba.report.tables import METRICS, NORM_PRESETS, Analysis, analyse
+
+#: The tables written to ``tables/`` (and into ``report.json``).
+TABLES = (
+    "runs",
+    "per_task",
+    "curves",
+    "reference_means",
+    "aggregate",
+    "norm_ablation",
+    "shapley",
+    "critic_size",
+)
+
+
+def _slug(env_id: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in env_id)
+
+
+def _num(x: float) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    return f"{x:.4g}"
+
+
+def _ci(point: float, low: float, high: float) -> str:
+    return f"{_num(point)} [{_num(low)}, {_num(high)}]"
+
+
+def _md_table(headers: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(["---"] * len(headers)) + "|"]
+    lines += ["| " + " | ".join(cells) + " |" for cells in rows]
+    return "\n".join(lines)
+
+
+def _rel(path: Path, root: Path) -> str:
+    try:
+        return str(path.relative_to(root)) or "."
+    except ValueError:
+        return str(path)
+
+
+def build_tables(analysis: Analysis) -> dict[str, list[dict[str, Any]]]:
+    """Every table of the report as lists of flat records (the CSV rows)."""
+    col = analysis.collection
+    grouped = {id(r) for g in col.groups.values() for r in g.runs}
+    runs = [
+        {
+            "path": _rel(r.path, col.root),
+            "env_id": r.env_id,
+            "label": r.label,
+            "algo": r.algo,
+            "seed": r.seed,
+            "budget": r.budget,
+            "last_step": r.last_step if r.last_step is not None else "",
+            "finished": r.finished,
+            "used": id(r) in grouped,
+        }
+        for r in col.runs
+    ]
+    per_task, curves = [], []
+    for env in col.env_ids:
+        for label in analysis.labels:
+            gs = analysis.groups.get((env, label))
+            if gs is None:
+                continue
+            g = gs.group
+            row: dict[str, Any] = {
+                "env_id": env,
+                "label": label,
+                "algo": g.algo,
+                "num_seeds": len(g.runs),
+                "seeds": " ".join(map(str, g.seeds)),
+                "final_step": g.final_step,
+            }
+            for metric in METRICS:
+                row |= gs.final(metric).to_dict(f"{metric}_")
+                row[f"{metric}_mean"] = float(g.final(metric).mean())
+                norm = analysis.normalised[metric].get((env, label))
+                row[f"{metric}_normalised_mean"] = float(norm.mean()) if norm is not None else ""
+            per_task.append(row)
+            for metric in METRICS:
+                for step, e in zip(g.steps, getattr(gs, metric), strict=True):
+                    curves.append(
+                        {"env_id": env, "label": label, "metric": metric, "step": int(step)}
+                        | e.to_dict()
+                    )
+    reference_means = [
+        {"env_id": env, "metric": metric, "reference": analysis.reference, "mean": mean}
+        for metric in METRICS
+        for env, mean in sorted(analysis.reference_means[metric].items())
+    ]
+    aggregate = [
+        {
+            "label": row.label,
+            "metric": row.metric,
+            "num_tasks": len(row.tasks),
+            "tasks": " ".join(row.tasks),
+            "num_seeds": row.num_seeds,
+        }
+        | row.estimate.to_dict()
+        for metric in METRICS
+        for row in analysis.aggregate[metric]
+    ]
+    norm, shapley = [], []
+    ab = analysis.norm_ablation
+    if ab is not None:
+        for name, (on, score) in ab.cells.items():
+            norm.append(
+                {"label": name}
+                | {p: p in on for p in ab.shapley}
+                | {"num_tasks": len(ab.tasks), "num_seeds": score.num_seeds}
+                | score.estimate.to_dict("hv_normalised_")
+            )
+        for p, e in ab.shapley.items():
+            shapley.append(
+                {"component": p, "shapley": e.point, "ci_low": e.low, "ci_high": e.high}
+                | {"share": ab.share(p), "tasks": " ".join(ab.tasks)}
+            )
+    size_rows, size_tasks = analysis.critic_size
+    critic_size = [
+        {
+            "architecture": r.architecture,
+            "critic_loss": r.loss,
+            "width": r.width,
+            "label": r.label,
+            "num_tasks": len(size_tasks),
+            "num_seeds": r.num_seeds,
+        }
+        | r.estimate.to_dict("hv_normalised_")
+        for r in size_rows
+    ]
+    return {
+        "runs": runs,
+        "per_task": per_task,
+        "curves": curves,
+        "reference_means": reference_means,
+        "aggregate": aggregate,
+        "norm_ablation": norm,
+        "shapley": shapley,
+        "critic_size": critic_size,
+    }
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    buf = io.StringIO()
+    if rows:
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    path.write_text(buf.getvalue())
+
+
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise ValueError(
+            f"--out {out} is a file; allowed: a new folder or an earlier report folder"
+        )
+    if out.is_dir() and any(out.iterdir()) and not (out / "report.md").is_file():
+        raise ValueError(
+            f"--out {out} already holds other files; allowed: a new or empty folder, or an "
+            "earlier report folder (one with report.md), which is rewritten"
+        )
+
+
+def _clean_out(out: Path) -> None:
+    for sub, suffixes in (("figures", (".png", ".pdf")), ("tables", (".csv",))):
+        folder = out / sub
+        if folder.is_dir():
+            for f in folder.iterdir():
+                if f.suffix in suffixes:
+                    f.unlink()
+        folder.mkdir(parents=True, exist_ok=True)
+
+
+def _figure_links(paths: list[Path], out: Path, alt: str) -> str:
+    png = [p for p in paths if p.suffix == ".png"]
+    pdf = [p for p in paths if p.suffix == ".pdf"]
+    if not png:
+        return f"*({alt}: nothing to plot)*"
+    text = f"![{alt}]({_rel(png[0], out)})"
+    if pdf:
+        text += f"\n\n[{alt} (PDF)]({_rel(pdf[0], out)})"
+    return text
+
+
+def write_report(
+    root: str | Path,
+    out: str | Path,
+    reference: str = "momba",
+    reps: int = stats.DEFAULT_REPS,
+    seed: int = stats.DEFAULT_SEED,
+    include_incomplete: bool = False,
+) -> Path:
+    """Read every run folder under ``root`` and write the report folder ``out``.
+
+    Args:
+        root: results root, searched recursively for run folders.
+        out: report folder: new, empty, or an earlier report (its tables and
+            figures are replaced).
+        reference: label whose mean final score normalises each task.
+        reps: bootstrap replications of every interval.
+        seed: seed of the bootstrap.
+        include_incomplete: keep unfinished runs (see :func:`momba.report.collect.collect`).
+
+    Returns:
+        The path of ``report.md``.
+
+    Raises:
+        ValueError: one line, for a bad root, reference, ``reps`` or ``out``.
+    """
+    root, out = Path(root), Path(out)
+    _check_out(out)
+    collection = collect(root, include_incomplete=include_incomplete)
+    analysis = analyse(collection, reference=reference, reps=reps, seed=seed)
+    _clean_out(out)
+    fig_dir = out / "figures"
+    figs: dict[str, list[Path]] = {}
+    for env in collection.env_ids:
+        figs[f"curves/{env}"] = figures.plot_curves(analysis, env, fig_dir / f"curves_{_slug(env)}")
+        figs[f"fronts/{env}"] = figures.plot_fronts(analysis, env, fig_dir / f"fronts_{_slug(env)}")
+    if any(analysis.aggregate[m] for m in METRICS):
+        figs["aggregate"] = figures.plot_aggregate(analysis, fig_dir / "aggregate")
+    if analysis.norm_ablation is not None:
+        figs["shapley"] = figures.plot_shapley(analysis.norm_ablation, fig_dir / "norm_shapley")
+    if analysis.critic_size[0]:
+        figs["critic_size"] = figures.plot_critic_size(
+            analysis.critic_size[0], fig_dir / "critic_size"
+        )
+    tables = build_tables(analysis)
+    for name, rows in tables.items():
+        _write_csv(out / "tables" / f"{name}.csv", rows)
+    record = {
+        "root": str(root),
+        "reference": reference,
+        "bootstrap": {
+            "reps": reps,
+            "seed": seed,
+            "method": f"rliable stratified bootstrap, {stats.METHOD} intervals",
+            "confidence": stats.CONFIDENCE,
+        },
+        "include_incomplete": include_incomplete,
+        "notes": analysis.notes,
+        "figures": {k: [_rel(p, out) for p in v] for k, v in figs.items()},
+        "tables": tables,
+    }
+    (out / "report.json").write_text(json.dumps(record, indent=1, default=float) + "\n")
+    page = out / "report.md"
+    page.write_text(_markdown(analysis, tables, figs, out))
+    return page
+
+
+def _markdown(
+    analysis: Analysis,
+    tables: dict[str, list[dict[str, Any]]],
+    figs: dict[str, list[Path]],
+    out: Path,
+) -> str:
+    col = analysis.collection
+    ref = analysis.reference
+    used = sum(1 for r in tables["runs"] if r["used"])
+    md = [
+        "# momba report",
+        "",
+        f"Results root: `{col.root}`: {len(col.runs)} run folder(s), {used} used, "
+        f"{len(col.groups)} (task, variant) group(s), {len(col.env_ids)} task(s).",
+        "",
+        f"Scores are the IQM (interquartile mean) over seeds of the final evaluation, with "
+        f"95% stratified-bootstrap confidence intervals (rliable, {analysis.reps} replications, "
+        f"{stats.METHOD} intervals, seed {analysis.seed}). Normalised scores divide each run's "
+        f"final score by the mean final score of the reference `{ref}` on the same task. "
+        "HV uses the reference point 0; EUM is the mean over the evaluation preferences of "
+        "the best linear utility. See docs/report.md.",
+        "",
+        "Tables as CSV: "
+        + ", ".join(f"[{n}](tables/{n}.csv)" for n in TABLES)
+        + "; all of them in [report.json](report.json).",
+        "",
+    ]
+    left = [r for r in col.runs if not r.finished]
+    if left:
+        md += [
+            "## Unfinished runs",
+            "",
+            (
+                "Unfinished runs, used at the last step all seeds of their group reached "
+                "(`--include-incomplete`)."
+                if col.include_incomplete
+                else "Unfinished runs (last evaluation before the budget) are not used; pass "
+                "`--include-incomplete` to use them at the last step all seeds reached."
+            ),
+            "",
+            _md_table(
+                ["run folder", "task", "variant", "seed", "last step", "budget"],
+                [
+                    [
+                        f"`{_rel(r.path, col.root)}`",
+                        r.env_id,
+                        r.label,
+                        str(r.seed),
+                        str(r.last_step) if r.last_step is not None else "no evaluation",
+                        str(r.budget),
+                    ]
+                    for r in left
+                ],
+            ),
+            "",
+        ]
+    if analysis.notes:
+        md += ["## Notes", ""] + [f"- {n}" for n in analysis.notes] + [""]
+
+    md += [f"## Aggregate over tasks (normalised by `{ref}`)", ""]
+    agg = {(r["label"], r["metric"]): r for r in tables["aggregate"]}
+    labels = [lab for lab in analysis.labels if any((lab, m) in agg for m in METRICS)]
+    rows = []
+    for label in labels:
+        cells = [f"`{label}`"]
+        for metric in METRICS:
+            r = agg.get((label, metric))
+            cells += (
+                [_ci(r["iqm"], r["ci_low"], r["ci_high"]), f"{r['num_tasks']} × {r['num_seeds']}"]
+                if r
+                else ["–", "–"]
+            )
+        rows.append(cells)
+    md += [
+        _md_table(
+            ["variant", "normalised HV", "tasks × seeds", "normalised EUM", "tasks × seeds"], rows
+        ),
+        "",
+    ]
+    if "aggregate" in figs:
+        md += [_figure_links(figs["aggregate"], out, "aggregate normalised scores"), ""]
+
+    md += ["## Final scores per task", ""]
+    for env in col.env_ids:
+        md += [f"### {env}", ""]
+        rows = [
+            [
+                f"`{r['label']}`",
+                r["algo"],
+                str(r["num_seeds"]),
+                str(r["final_step"]),
+                _ci(r["hv_iqm"], r["hv_ci_low"], r["hv_ci_high"]),
+                _ci(r["eum_iqm"], r["eum_ci_low"], r["eum_ci_high"]),
+                _num(r["hv_normalised_mean"]) if r["hv_normalised_mean"] != "" else "–",
+            ]
+            for r in tables["per_task"]
+            if r["env_id"] == env
+        ]
+        md += [
+            _md_table(
+                [
+                    "variant",
+                    "algo",
+                    "seeds",
+                    "step",
+                    "HV IQM [95% CI]",
+                    "EUM IQM [95% CI]",
+                    "mean normalised HV",
+                ],
+                rows,
+            ),
+            "",
+        ]
+
+    md += [
+        "## Training curves",
+        "",
+        "IQM over seeds at each evaluation step all seeds share; "
+        "bands: 95% stratified-bootstrap intervals.",
+        "",
+    ]
+    for env in col.env_ids:
+        md += [f"### {env}", "", _figure_links(figs[f"curves/{env}"], out, f"{env} curves"), ""]
+
+    md += [
+        "## Pareto fronts",
+        "",
+        "The final evaluation of every seed overlaid (colour = seed; rings mark each seed's "
+        "non-dominated points); one point per evaluation preference.",
+        "",
+    ]
+    for env in col.env_ids:
+        md += [f"### {env}", "", _figure_links(figs[f"fronts/{env}"], out, f"{env} fronts"), ""]
+
+    md += ["## Normalisation ablation (FN, ON, WN)", ""]
+    ab = analysis.norm_ablation
+    if ab is None:
+        md += [
+            "*Skipped: it needs runs of all eight presets "
+            + ", ".join(f"`{n}`" for n in NORM_PRESETS)
+            + " (see Notes).*",
+            "",
+        ]
+    else:
+        md += [
+            f"Aggregate normalised HV over the {len(ab.tasks)} task(s) where all eight cells ran "
+            f"({', '.join(ab.tasks)}). Shapley value of component i: the average over orderings "
+            "of the gain from switching i on, with v(S) the IQM normalised HV of the cell with "
+            f"exactly S on; they add up to v(all) − v(none) = {_num(ab.total)}.",
+            "",
+            _md_table(
+                ["cell", "FN", "ON", "WN", "normalised HV [95% CI]", "seeds"],
+                [
+                    [f"`{r['label']}`"]
+                    + ["on" if r[p] else "off" for p in ("FN", "ON", "WN")]
+                    + [
+                        _ci(
+                            r["hv_normalised_iqm"],
+                            r["hv_normalised_ci_low"],
+                            r["hv_normalised_ci_high"],
+                        ),
+                        str(r["num_seeds"]),
+                    ]
+                    for r in tables["norm_ablation"]
+                ],
+            ),
+            "",
+            _md_table(
+                ["component", "Shapley value [95% CI]", "share of the total"],
+                [
+                    [
+                        r["component"],
+                        _ci(r["shapley"], r["ci_low"], r["ci_high"]),
+                        f"{100 * r['share']:.0f}%" if math.isfinite(r["share"]) else "–",
+                    ]
+                    for r in tables["shapley"]
+                ],
+            ),
+            "",
+            _figure_links(figs["shapley"], out, "normalisation ablation"),
+            "",
+        ]
+
+    md += ["## Critic-size study", ""]
+    size_rows, size_tasks = analysis.critic_size
+    if not size_rows:
+        md += ["*Skipped: no runs of the critic-size presets (see Notes).*", ""]
+    else:
+        md += [
+            f"Final normalised HV against critic width over the {len(size_tasks)} task(s) every "
+            f"present cell ran ({', '.join(size_tasks)}); `momba params` gives the parameter "
+            "counts (Simba widths 64–512 pair with MLP widths 256–2048).",
+            "",
+            _md_table(
+                ["architecture", "loss", "width", "preset", "normalised HV [95% CI]", "seeds"],
+                [
+                    [
+                        r["architecture"],
+                        r["critic_loss"],
+                        str(r["width"]),
+                        f"`{r['label']}`",
+                        _ci(
+                            r["hv_normalised_iqm"],
+                            r["hv_normalised_ci_low"],
+                            r["hv_normalised_ci_high"],
+                        ),
+                        str(r["num_seeds"]),
+                    ]
+                    for r in tables["critic_size"]
+                ],
+            ),
+            "",
+            _figure_links(figs["critic_size"], out, "critic-size study"),
+            "",
+        ]
+    return "\n".join(md)

@@ -1,0 +1,298 @@
+"""Statistics of the report: IQM, stratified-bootstrap CIs (rliable), normalisation, Shapley.
+
+Every interval comes from rliable's :func:`rliable.library.get_interval_estimates`
+(stratified bootstrap over runs, percentile intervals). rliable draws its
+resampling indices from NumPy's *global* legacy generator (its ``random_state``
+argument does not reach them), so each call here seeds that generator with a
+fixed ``seed`` and restores its previous state afterwards: the same scores
+always give the same intervals, whatever else the process did before.
+
+The statistic handed to rliable is :func:`trimmed_iqm`, the same number as
+rliable's ``metrics.aggregate_iqm`` (``scipy.stats.trim_mean(x, 0.25)``) but
+vectorised: scipy's per-call overhead (about 1 ms) times 2000 replications times
+every variant made reports of a full study take minutes.
+
+Score matrices follow rliable's layout: shape ``(num_runs, num_tasks)``, one row
+per seed and one column per task (or, for a training curve, per evaluation step).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import importlib.util
+import itertools
+import math
+import sys
+import types
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+#: Bootstrap replications of the report (rliable's notebooks use 2000 or more).
+DEFAULT_REPS = 2000
+#: Seed of NumPy's global generator for every bootstrap, so reports are deterministic.
+DEFAULT_SEED = 0
+#: Coverage of every confidence interval.
+CONFIDENCE = 0.95
+#: rliable's interval method: percentiles of the bootstrap distribution.
+METHOD = "percentile"
+
+_RLIABLE: tuple[Any, Any] | None = None
+
+
+def import_rliable() -> tuple[Any, Any]:
+    """``(rliable.library, rliable.metrics)``, working around two packaging breakages.
+
+    rliable 1.2 imports ``arch.bootstrap``. ``import arch`` runs ``arch/__init__``,
+    which imports ``arch.univariate``; with arch 7.x and pandas >= 3 that module
+    fails at import time (a changed pandas decorator), although the bootstrap
+    code that rliable uses works. In that case ``arch`` is registered as a bare
+    namespace of its own folder so that ``arch.bootstrap`` imports alone. arch 8
+    no longer accepts the ``random_state`` keyword that rliable 1.2 always
+    passes, so it is refused with a one-line message (install ``arch<8``).
+    """
+    global _RLIABLE
+    if _RLIABLE is not None:
+        return _RLIABLE
+    try:
+        import arch  # noqa: F401
+    except TypeError:
+        spec = importlib.util.find_spec("arch")
+        if spec is None or not spec.submodule_search_locations:
+            raise
+        bare = types.ModuleType("arch")
+        bare.__path__ = list(spec.submodule_search_locations)
+        sys.modules["arch"] = bare
+    from arch._version import version as arch_version
+
+    if int(str(arch_version).split(".")[0]) >= 8:
+        raise ImportError(
+            f"arch {arch_version} is installed; rliable 1.2 needs arch < 8 "
+            "(pip install 'arch>=7,<8')"
+        )
+    from rliable import library, metrics
+
+    _RLIABLE = (library, metrics)
+    return _RLIABLE
+
+
+@contextlib.contextmanager
+def _seeded_global_rng(seed: int) -> Iterator[None]:
+    """Seed NumPy's global legacy generator for the block, then restore its state."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimate:
+    """A point estimate with its confidence interval (same units as the scores).
+
+    Attributes:
+        point: the statistic on the observed scores.
+        low: lower end of the 95% interval.
+        high: upper end of the 95% interval.
+    """
+
+    point: float
+    low: float
+    high: float
+
+    def to_dict(self, prefix: str = "") -> dict[str, float]:
+        """``{prefix + "iqm", prefix + "ci_low", prefix + "ci_high"}``."""
+        return {
+            f"{prefix}iqm": self.point,
+            f"{prefix}ci_low": self.low,
+            f"{prefix}ci_high": self.high,
+        }
+
+
+def iqm(scores: np.ndarray | Sequence[float]) -> float:
+    """Interquartile mean of all entries (rliable's ``aggregate_iqm``).
+
+    The mean of the middle 50%: ``scipy.stats.trim_mean(x, 0.25)`` over the
+    flattened scores.
+    """
+    _, metrics = import_rliable()
+    return float(metrics.aggregate_iqm(np.asarray(scores, dtype=np.float64)))
+
+
+def trimmed_iqm(scores: np.ndarray, axis: int | None = None) -> np.ndarray | float:
+    """IQM along ``axis`` (``None``: all entries), as ``scipy.stats.trim_mean(x, 0.25)``.
+
+    The same statistic as rliable's ``aggregate_iqm`` (``int(n / 4)`` values cut at each
+    end), vectorised and without scipy's per-call overhead, for bootstrap functions
+    that compute many IQMs per replication.
+
+    Args:
+        scores: the scores.
+        axis: the axis of the runs, or ``None`` for all entries.
+
+    Returns:
+        A float for ``axis=None``, else an array without ``axis``.
+    """
+    x = np.asarray(scores, dtype=np.float64)
+    if axis is None:
+        x, axis = x.reshape(-1), 0
+    n = x.shape[axis]
+    cut = int(0.25 * n)
+    middle = np.take(np.sort(x, axis=axis), np.arange(cut, n - cut), axis=axis)
+    out = middle.mean(axis=axis)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def _check_reps(reps: int) -> None:
+    if not isinstance(reps, int | np.integer) or reps < 1:
+        raise ValueError(f"reps={reps!r} is invalid; allowed: an integer >= 1")
+
+
+def bootstrap(
+    scores: np.ndarray | list[np.ndarray],
+    func: Callable[..., np.ndarray],
+    reps: int = DEFAULT_REPS,
+    seed: int = DEFAULT_SEED,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Point estimates and 95% stratified-bootstrap intervals of ``func`` (rliable).
+
+    Args:
+        scores: a ``(num_runs, num_tasks)`` matrix (runs are resampled within each
+            task column), or a list of such matrices resampled independently
+            (then ``func`` takes them as separate arguments).
+        func: maps the scores to a 1-D array of statistics.
+        reps: bootstrap replications.
+        seed: seed of the global generator rliable draws from.
+
+    Returns:
+        ``(point, low, high)``, 1-D arrays of the length of ``func``'s output.
+    """
+    _check_reps(reps)
+    library, _ = import_rliable()
+    with _seeded_global_rng(seed):
+        points, intervals = library.get_interval_estimates(
+            {"scores": scores},
+            func,
+            method=METHOD,
+            reps=int(reps),
+            confidence_interval_size=CONFIDENCE,
+        )
+    point = np.asarray(points["scores"], dtype=np.float64).reshape(-1)
+    interval = np.asarray(intervals["scores"], dtype=np.float64).reshape(2, -1)
+    return point, interval[0], interval[1]
+
+
+def iqm_ci(scores: np.ndarray, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED) -> Estimate:
+    """IQM over all runs and tasks with its stratified-bootstrap 95% interval.
+
+    Args:
+        scores: ``(num_runs, num_tasks)`` scores (e.g. normalised HV); a 1-D array
+            is one task.
+        reps: bootstrap replications.
+        seed: bootstrap seed.
+
+    Returns:
+        The :class:`Estimate`.
+    """
+    matrix = _as_matrix(scores)
+    point, low, high = bootstrap(matrix, lambda x: np.array([trimmed_iqm(x)]), reps=reps, seed=seed)
+    return Estimate(float(point[0]), float(low[0]), float(high[0]))
+
+
+def columnwise_iqm_ci(
+    scores: np.ndarray, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
+) -> list[Estimate]:
+    """IQM over runs of each column separately, each with its bootstrap 95% interval.
+
+    One rliable call resamples the runs of every column independently, so each
+    column's interval is that column's own bootstrap over seeds (the per-task
+    table and the training-curve bands).
+
+    Args:
+        scores: ``(num_runs, num_columns)``.
+        reps: bootstrap replications.
+        seed: bootstrap seed.
+
+    Returns:
+        One :class:`Estimate` per column.
+    """
+    matrix = _as_matrix(scores)
+    point, low, high = bootstrap(
+        matrix,
+        lambda x: np.atleast_1d(trimmed_iqm(x, axis=0)),
+        reps=reps,
+        seed=seed,
+    )
+    return [
+        Estimate(float(p), float(lo), float(hi)) for p, lo, hi in zip(point, low, high, strict=True)
+    ]
+
+
+def _as_matrix(scores: np.ndarray) -> np.ndarray:
+    matrix = np.asarray(scores, dtype=np.float64)
+    if matrix.ndim == 1:
+        matrix = matrix[:, None]
+    if matrix.ndim != 2 or matrix.size == 0:
+        raise ValueError(
+            f"scores of shape {matrix.shape} are invalid; allowed: a non-empty "
+            "(num_runs, num_tasks) matrix"
+        )
+    return matrix
+
+
+def normalise(scores: np.ndarray, reference_mean: float) -> np.ndarray:
+    """Scores divided by the reference variant's mean score on the same task.
+
+    Args:
+        scores: any-shaped scores of one task (HV or EUM, in the task's units).
+        reference_mean: the reference's mean final score on that task; must be > 0.
+
+    Returns:
+        Dimensionless scores (the reference's mean becomes 1).
+    """
+    if not math.isfinite(reference_mean) or reference_mean <= 0:
+        raise ValueError(
+            f"reference mean {reference_mean!r} is invalid; allowed: a finite number > 0"
+        )
+    return np.asarray(scores, dtype=np.float64) / reference_mean
+
+
+def shapley_values(
+    value: Mapping[frozenset[str], float], players: Sequence[str]
+) -> dict[str, float]:
+    """Exact Shapley value of each player of a cooperative game.
+
+    ``φ_i = Σ_{S ⊆ N∖{i}} |S|! (n − |S| − 1)! / n! · (v(S ∪ {i}) − v(S))``, so the
+    values add up to ``v(N) − v(∅)``.
+
+    Args:
+        value: ``v(S)`` for every subset ``S`` of ``players`` (``2**n`` entries).
+        players: the ``n`` players.
+
+    Returns:
+        ``{player: φ}``, in the units of ``v``.
+    """
+    n = len(players)
+    if len(set(players)) != n:
+        raise ValueError(f"players {list(players)} are invalid; allowed: distinct names")
+    missing = [
+        sorted(s)
+        for k in range(n + 1)
+        for s in map(frozenset, itertools.combinations(players, k))
+        if s not in value
+    ]
+    if missing:
+        raise ValueError(f"v(S) is missing for S in {missing}; allowed: a value for every subset")
+    out = {}
+    for player in players:
+        others = [p for p in players if p != player]
+        total = 0.0
+        for k in range(n):
+            weight = math.factorial(k) * math.factorial(n - k - 1) / math.factorial(n)
+            for subset in map(frozenset, itertools.combinations(others, k)):
+                total += weight * (value[subset | {player}] - value[subset])
+        out[player] = total
+    return out

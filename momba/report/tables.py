@@ -1,0 +1,398 @@
+"""The report's numbers: per-task IQMs, normalised aggregates, the two ablation studies.
+
+Everything here is computed from a :class:`momba.report.collect.Collection` with
+the helpers of :mod:`momba.report.stats`; :mod:`momba.report.page` writes it out.
+
+* Per task and variant: IQM over seeds of HV and EUM at every common evaluation
+  step, each with its 95% stratified-bootstrap interval; the last step is the
+  final score.
+* Normalised scores: a run's final score divided by the reference variant's mean
+  final score on that task (tasks whose reference mean is not > 0 are left out
+  for that metric, with a note).
+* Aggregates: rliable's score matrix per variant, ``(num_seeds, num_tasks)`` of
+  normalised scores over the tasks the variant shares with the reference (when
+  the number of seeds differs between tasks, each task keeps its lowest
+  ``num_seeds`` seeds), then IQM with a stratified-bootstrap interval.
+* Normalisation ablation: the Shapley value of FN, ON and WN for the aggregate
+  normalised HV, on the tasks where all eight subsets ran.
+* Critic-size study: aggregate normalised HV of each
+  :data:`momba.config.CRITIC_SIZE_GRID` cell present, on the tasks every
+  present cell ran.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from momba.report import stats
+from momba.report.collect import Collection, Group
+from momba.report.stats import Estimate
+
+METRICS = ("hv", "eum")
+#: Players of the normalisation ablation and the config field each one switches.
+NORM_PLAYERS: dict[str, str] = {
+    "FN": "feature_norm",
+    "ON": "observation_norm",
+    "WN": "weight_norm",
+}
+#: The eight presets of the normalisation ablation (every FN/ON/WN subset).
+NORM_PRESETS = ("momba", "no-fn", "no-on", "no-wn", "no-fn-on", "no-fn-wn", "no-on-wn", "no-norm")
+
+
+def label_order(labels: Sequence[str], reference: str) -> list[str]:
+    """``labels`` sorted for display: the reference, then presets in order, then the rest."""
+    from momba.config import presets
+
+    known = list(presets())
+    rank = {name: i for i, name in enumerate(known)}
+    return sorted(
+        set(labels),
+        key=lambda name: (name != reference, name not in rank, rank.get(name, 0), name),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class GroupStats:
+    """IQM over seeds, with 95% intervals, of one group at each common step.
+
+    Attributes:
+        group: the group.
+        hv: one :class:`Estimate` per step of ``group.steps`` (hypervolume units).
+        eum: one :class:`Estimate` per step of ``group.steps`` (objective units).
+    """
+
+    group: Group
+    hv: list[Estimate]
+    eum: list[Estimate]
+
+    def final(self, metric: str) -> Estimate:
+        """The estimate at the group's final step."""
+        return getattr(self, metric)[-1]
+
+
+def group_stats(group: Group, reps: int, seed: int) -> GroupStats:
+    """IQM and intervals of HV and EUM at every common step (one rliable call)."""
+    T = len(group.steps)
+    estimates = stats.columnwise_iqm_ci(np.hstack([group.hv, group.eum]), reps=reps, seed=seed)
+    return GroupStats(group, estimates[:T], estimates[T:])
+
+
+@dataclasses.dataclass(frozen=True)
+class AggregateRow:
+    """One variant's IQM of normalised final scores across tasks and seeds.
+
+    Attributes:
+        label: the variant.
+        metric: ``hv`` or ``eum``.
+        tasks: the tasks aggregated over.
+        num_seeds: rows of the score matrix (seeds per task).
+        estimate: IQM and 95% interval (dimensionless; the reference's mean is 1).
+    """
+
+    label: str
+    metric: str
+    tasks: tuple[str, ...]
+    num_seeds: int
+    estimate: Estimate
+
+
+@dataclasses.dataclass(frozen=True)
+class CellScore:
+    """Aggregate normalised HV of one cell of an ablation study."""
+
+    label: str
+    num_seeds: int
+    estimate: Estimate
+
+
+@dataclasses.dataclass(frozen=True)
+class NormAblation:
+    """The normalisation ablation (FN, ON, WN) and its Shapley values.
+
+    Attributes:
+        tasks: tasks where all eight cells ran (the aggregate is over these).
+        cells: ``{label: (components on, CellScore)}`` for the eight presets.
+        shapley: ``{player: Estimate}``, Shapley value of each component for the
+            aggregate normalised HV IQM, with a bootstrap interval.
+        total: ``v(all on) − v(none)``, the sum of the Shapley values.
+    """
+
+    tasks: tuple[str, ...]
+    cells: dict[str, tuple[frozenset[str], CellScore]]
+    shapley: dict[str, Estimate]
+    total: float
+
+    def share(self, player: str) -> float:
+        """The player's fraction of the total gain (NaN when the total is 0)."""
+        return self.shapley[player].point / self.total if self.total else float("nan")
+
+
+@dataclasses.dataclass(frozen=True)
+class CriticSizeRow:
+    """One cell of the critic-size study: aggregate normalised HV at one critic width."""
+
+    architecture: str
+    loss: str
+    width: int
+    label: str
+    num_seeds: int
+    estimate: Estimate
+
+
+@dataclasses.dataclass
+class Analysis:
+    """All numbers of one report.
+
+    Attributes:
+        collection: what was read.
+        reference: the label whose mean final score normalises each task.
+        reps: bootstrap replications of every interval.
+        seed: bootstrap seed.
+        groups: ``{(env_id, label): GroupStats}``.
+        reference_means: ``{metric: {env_id: mean final score of the reference}}``.
+        normalised: ``{metric: {(env_id, label): (num_seeds,) normalised final scores}}``.
+        aggregate: ``{metric: [AggregateRow]}`` in display order.
+        norm_ablation: the ablation, or ``None`` when a cell is missing.
+        critic_size: rows of the critic-size study (empty when no cell ran) and
+            the tasks they are aggregated over.
+        notes: remarks for the report (what was skipped and why).
+    """
+
+    collection: Collection
+    reference: str
+    reps: int
+    seed: int
+    groups: dict[tuple[str, str], GroupStats]
+    reference_means: dict[str, dict[str, float]]
+    normalised: dict[str, dict[tuple[str, str], np.ndarray]]
+    aggregate: dict[str, list[AggregateRow]]
+    norm_ablation: NormAblation | None
+    critic_size: tuple[list[CriticSizeRow], tuple[str, ...]]
+    notes: list[str]
+
+    @property
+    def labels(self) -> list[str]:
+        """Labels with at least one group, in display order."""
+        return label_order([label for _, label in self.groups], self.reference)
+
+
+def score_matrix(
+    normalised: dict[tuple[str, str], np.ndarray], label: str, tasks: Sequence[str]
+) -> np.ndarray:
+    """The ``(num_seeds, num_tasks)`` rliable score matrix of one variant's normalised scores.
+
+    Each task keeps its lowest ``num_seeds`` seeds, ``num_seeds`` being the fewest
+    any of the tasks has (the scores are sorted by seed already).
+    """
+    columns = [normalised[(env, label)] for env in tasks]
+    n = min(len(c) for c in columns)
+    return np.stack([c[:n] for c in columns], axis=1)
+
+
+def _config_value(config: dict[str, Any], dotted: str) -> Any:
+    value: Any = config
+    for part in dotted.split("."):
+        value = value.get(part) if isinstance(value, dict) else None
+    return value
+
+
+def _mismatches(group: Group, expected: dict[str, Any]) -> list[str]:
+    """``"PATH seed S: FOUND (expected X)"`` for each run whose config disagrees."""
+    out = []
+    for run in group.runs:
+        for key, want in expected.items():
+            found = _config_value(run.config, key)
+            if found != want:
+                out.append(f"{run.path} {key}={found!r} (expected {want!r})")
+    return out
+
+
+def analyse(
+    collection: Collection,
+    reference: str = "momba",
+    reps: int = stats.DEFAULT_REPS,
+    seed: int = stats.DEFAULT_SEED,
+) -> Analysis:
+    """Compute every table of the report.
+
+    Raises:
+        ValueError: one line, when ``reference`` is not the label of any group.
+    """
+    stats._check_reps(reps)
+    labels = sorted({label for _, label in collection.groups})
+    if reference not in labels:
+        raise ValueError(
+            f"--reference {reference!r} is not the label of any finished run under "
+            f"{collection.root}; allowed: {', '.join(labels) or '(none: no finished runs)'}"
+        )
+    notes = list(collection.notes)
+    groups = {key: group_stats(g, reps, seed) for key, g in collection.groups.items()}
+    reference_means: dict[str, dict[str, float]] = {m: {} for m in METRICS}
+    normalised: dict[str, dict[tuple[str, str], np.ndarray]] = {m: {} for m in METRICS}
+    for env in collection.env_ids:
+        ref = collection.groups.get((env, reference))
+        if ref is None:
+            notes.append(f"{env}: no runs of the reference {reference!r}; not normalised")
+            continue
+        for metric in METRICS:
+            mean = float(np.mean(ref.final(metric)))
+            if not np.isfinite(mean) or mean <= 0:
+                notes.append(
+                    f"{env}: the reference's mean final {metric.upper()} is {mean:.4g}, not > 0; "
+                    f"left out of the normalised {metric.upper()}"
+                )
+                continue
+            reference_means[metric][env] = mean
+            for (e, label), g in collection.groups.items():
+                if e == env:
+                    normalised[metric][(e, label)] = stats.normalise(g.final(metric), mean)
+    aggregate: dict[str, list[AggregateRow]] = {m: [] for m in METRICS}
+    for metric in METRICS:
+        for label in label_order(labels, reference):
+            tasks = tuple(sorted(e for e, lab in normalised[metric] if lab == label))
+            if not tasks:
+                continue
+            matrix = score_matrix(normalised[metric], label, tasks)
+            aggregate[metric].append(
+                AggregateRow(
+                    label, metric, tasks, matrix.shape[0], stats.iqm_ci(matrix, reps, seed)
+                )
+            )
+    analysis = Analysis(
+        collection,
+        reference,
+        reps,
+        seed,
+        groups,
+        reference_means,
+        normalised,
+        aggregate,
+        None,
+        ([], ()),
+        notes,
+    )
+    analysis.norm_ablation = norm_ablation(analysis)
+    analysis.critic_size = critic_size(analysis)
+    return analysis
+
+
+def _common_tasks(normalised: dict[tuple[str, str], np.ndarray], labels: Sequence[str]) -> tuple:
+    sets = [{e for e, lab in normalised if lab == label} for label in labels]
+    return tuple(sorted(set.intersection(*sets))) if sets else ()
+
+
+def norm_ablation(analysis: Analysis) -> NormAblation | None:
+    """Shapley values of FN, ON and WN for the aggregate normalised HV, or ``None``.
+
+    ``v(S)`` is the IQM of the normalised-HV score matrix of the preset with exactly
+    the components ``S`` on, over the tasks where all eight presets ran. The
+    interval of each Shapley value resamples the seeds of every cell independently
+    (rliable's stratified bootstrap of several score matrices). A missing cell or a
+    config that disagrees with its preset's switches adds a note and gives ``None``.
+    """
+    from momba.config import preset
+
+    normalised = analysis.normalised["hv"]
+    present = {label for _, label in normalised}
+    missing = [name for name in NORM_PRESETS if name not in present]
+    if missing:
+        analysis.notes.append(
+            "normalisation ablation skipped: no normalised HV for "
+            + ", ".join(missing)
+            + " (it needs runs of all eight FN/ON/WN presets)"
+        )
+        return None
+    tasks = _common_tasks(normalised, NORM_PRESETS)
+    if not tasks:
+        analysis.notes.append("normalisation ablation skipped: no task where all eight presets ran")
+        return None
+    switches: dict[str, frozenset[str]] = {}
+    for name in NORM_PRESETS:
+        agent = preset(name).agent
+        on = frozenset(p for p, field in NORM_PLAYERS.items() if getattr(agent, field))
+        switches[name] = on
+        expected = {f"agent.{field}": getattr(agent, field) for field in NORM_PLAYERS.values()}
+        wrong = [
+            w
+            for env in tasks
+            for w in _mismatches(analysis.collection.groups[(env, name)], expected)
+        ]
+        if wrong:
+            analysis.notes.append(
+                f"normalisation ablation skipped: label {name!r} runs with other switches: "
+                + "; ".join(wrong[:3])
+            )
+            return None
+    matrices = [score_matrix(normalised, name, tasks) for name in NORM_PRESETS]
+    players = list(NORM_PLAYERS)
+
+    def shapley_of(*scores: np.ndarray) -> np.ndarray:
+        value = {
+            switches[name]: stats.trimmed_iqm(m)
+            for name, m in zip(NORM_PRESETS, scores, strict=True)
+        }
+        phi = stats.shapley_values(value, players)
+        return np.array([phi[p] for p in players])
+
+    point, low, high = stats.bootstrap(matrices, shapley_of, reps=analysis.reps, seed=analysis.seed)
+    shapley = {
+        p: Estimate(float(point[i]), float(low[i]), float(high[i])) for i, p in enumerate(players)
+    }
+    cells = {
+        name: (
+            switches[name],
+            CellScore(name, m.shape[0], stats.iqm_ci(m, analysis.reps, analysis.seed)),
+        )
+        for name, m in zip(NORM_PRESETS, matrices, strict=True)
+    }
+    total = float(sum(e.point for e in shapley.values()))
+    return NormAblation(tasks, cells, shapley, total)
+
+
+def critic_size(analysis: Analysis) -> tuple[list[CriticSizeRow], tuple[str, ...]]:
+    """The critic-size study: rows for the grid cells present, and the tasks used.
+
+    Cells are the :data:`momba.config.CRITIC_SIZE_GRID` presets with normalised HV;
+    each is aggregated over the tasks that every present cell ran.
+    """
+    from momba.config import CRITIC_SIZE_GRID
+
+    normalised = analysis.normalised["hv"]
+    present = {label for _, label in normalised}
+    grid = [row for row in CRITIC_SIZE_GRID if row[3] in present]
+    if not grid:
+        analysis.notes.append(
+            "critic-size study skipped: no runs of any critic-size preset "
+            "(momba.config.CRITIC_SIZE_GRID)"
+        )
+        return [], ()
+    tasks = _common_tasks(normalised, [row[3] for row in grid])
+    if not tasks:
+        analysis.notes.append("critic-size study skipped: no task where every present cell ran")
+        return [], ()
+    rows = []
+    for arch, loss, width, name in grid:
+        expected = {
+            "agent.architecture": arch,
+            "agent.critic_loss": loss,
+            "agent.critic.width": width,
+        }
+        wrong = [
+            w
+            for env in tasks
+            for w in _mismatches(analysis.collection.groups[(env, name)], expected)
+        ]
+        if wrong:
+            analysis.notes.append(
+                f"critic-size study: label {name!r} left out, its runs have other settings: "
+                + "; ".join(wrong[:3])
+            )
+            continue
+        matrix = score_matrix(normalised, name, tasks)
+        estimate = stats.iqm_ci(matrix, analysis.reps, analysis.seed)
+        rows.append(CriticSizeRow(arch, loss, width, name, matrix.shape[0], estimate))
+    return rows, tasks

@@ -1,0 +1,297 @@
+"""`momba report`: statistics against hand computations and rliable, and a synthetic report."""
+
+import argparse
+import csv
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from momba.config import Config, preset
+from momba.evaluation.preferences import equally_spaced_preferences
+from momba.report import add_parser, run, stats, write_report
+from momba.report.collect import collect
+from momba.report.page import build_tables
+from momba.report.tables import analyse
+from momba.training.run_folder import RunFolder
+
+REPS = 60  # bootstrap replications in tests (the report's default is 2000)
+
+# ----------------------------------------------------------------------------- statistics
+
+
+def test_shapley_matches_hand_computation():
+    # v(S): a synthetic 3-factor result table (aggregate normalised HV of each subset).
+    v = {
+        frozenset(): 0.2,
+        frozenset({"FN"}): 0.3,
+        frozenset({"ON"}): 0.6,
+        frozenset({"WN"}): 0.25,
+        frozenset({"FN", "ON"}): 0.75,
+        frozenset({"FN", "WN"}): 0.35,
+        frozenset({"ON", "WN"}): 0.7,
+        frozenset({"FN", "ON", "WN"}): 1.0,
+    }
+    # By hand, weights 1/3 (|S| = 0), 1/6 (|S| = 1), 1/3 (|S| = 2):
+    # FN: 0.1/3 + 0.15/6 + 0.10/6 + 0.30/3 = 0.175
+    # ON: 0.4/3 + 0.45/6 + 0.45/6 + 0.65/3 = 0.5
+    # WN: 0.05/3 + 0.05/6 + 0.10/6 + 0.25/3 = 0.125
+    phi = stats.shapley_values(v, ["FN", "ON", "WN"])
+    assert phi == pytest.approx({"FN": 0.175, "ON": 0.5, "WN": 0.125})
+    assert sum(phi.values()) == pytest.approx(v[frozenset({"FN", "ON", "WN"})] - v[frozenset()])
+    with pytest.raises(ValueError, match="missing"):
+        stats.shapley_values({frozenset(): 0.0}, ["FN", "ON", "WN"])
+
+
+def test_iqm_matches_trim_mean_by_hand():
+    x = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 100.0]
+    # 8 values: drop 2 at each end, mean of 3, 4, 5, 6.
+    assert stats.iqm(x) == pytest.approx(4.5)
+    assert stats.iqm(x) == pytest.approx(scipy.stats.trim_mean(x, 0.25))
+    assert stats.trimmed_iqm(x) == pytest.approx(4.5)
+    m = np.random.default_rng(1).normal(size=(9, 4))
+    assert stats.trimmed_iqm(m, axis=0) == pytest.approx(scipy.stats.trim_mean(m, 0.25, axis=0))
+    assert stats.trimmed_iqm(m) == pytest.approx(stats.iqm(m))
+
+
+def test_intervals_match_rliable_called_directly():
+    rly, metrics = stats.import_rliable()  # rliable.library, rliable.metrics
+
+    scores = np.random.default_rng(0).normal(1.0, 0.3, size=(7, 3))  # (num_seeds, num_tasks)
+    est = stats.iqm_ci(scores, reps=REPS, seed=3)
+    np.random.seed(3)  # rliable draws from the global generator
+    point, interval = rly.get_interval_estimates(
+        {"x": scores}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=REPS
+    )
+    assert est.point == pytest.approx(float(point["x"][0]))
+    assert est.point == pytest.approx(scipy.stats.trim_mean(scores.ravel(), 0.25))
+    assert (est.low, est.high) == pytest.approx(tuple(interval["x"][:, 0]))
+    assert est.low <= est.point <= est.high
+    # deterministic, and the global generator's state is left as it was
+    np.random.seed(11)
+    before = np.random.random()
+    np.random.seed(11)
+    assert stats.iqm_ci(scores, reps=REPS, seed=3) == est
+    assert np.random.random() == before
+    # one interval per column: each column's own bootstrap over seeds
+    cols = stats.columnwise_iqm_ci(scores, reps=REPS, seed=3)
+    assert [c.point for c in cols] == pytest.approx(scipy.stats.trim_mean(scores, 0.25, axis=0))
+    with pytest.raises(ValueError, match="reps"):
+        stats.iqm_ci(scores, reps=0)
+
+
+# ----------------------------------------------------------------------- synthetic runs
+
+ENV_A, ENV_B = "momba/Hopper-v4", "momba/Walker2d-v4"
+STEPS = (0, 500, 1000)
+REF_HV = {ENV_A: 1000.0, ENV_B: 4000.0}
+#: normalised final HV of each FN/ON/WN cell on ENV_A: the table of the Shapley test
+NORM_V = {
+    "momba": 1.0,
+    "no-fn": 0.7,  # ON, WN
+    "no-on": 0.35,  # FN, WN
+    "no-wn": 0.75,  # FN, ON
+    "no-fn-on": 0.25,  # WN
+    "no-fn-wn": 0.6,  # ON
+    "no-on-wn": 0.3,  # FN
+    "no-norm": 0.2,
+}
+
+
+def _front(n: int, seed: int) -> dict[str, np.ndarray]:
+    prefs = equally_spaced_preferences(2, n)
+    returns = np.stack([np.linspace(0, 100, n), np.linspace(100, 0, n)], axis=1) + seed
+    episode_returns = np.repeat(returns[:, None, :], 2, axis=1)
+    return {
+        "preferences": prefs,
+        "returns": returns,
+        "episode_returns": episode_returns,
+        "episode_lengths": np.full((n, 2), 1000),
+        "seed": np.asarray(seed),
+    }
+
+
+def _make_run(root, env_id, label, seed, final_hv, *, config=None, last=1000, points=10):
+    config = config or preset(label)
+    config = dataclasses.replace(config, env_id=env_id, seed=seed, steps=1000, eval_every=500)
+    folder = RunFolder(root / env_id.replace("/", "_") / f"{label}-s{seed}")
+    folder.create(config.to_dict(), "test")
+    rows = []
+    for step in [s for s in STEPS if s <= last]:
+        frac = 0.1 + 0.9 * step / 1000
+        rows.append({"step": step, "hv": final_hv * frac, "eum": final_hv * frac / 100})
+        folder.write_front(step, _front(points, seed))
+    folder.write_metrics(rows)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    root = tmp_path_factory.mktemp("results")
+    for env_id in (ENV_A, ENV_B):
+        ref = REF_HV[env_id]
+        _make_run(root, env_id, "momba", 0, 0.9 * ref)
+        _make_run(root, env_id, "momba", 1, 1.1 * ref)  # mean = ref, IQM of 2 = mean
+        _make_run(root, env_id, "simba-w64", 0, 0.5 * ref)
+        _make_run(root, env_id, "simba-w64", 1, 0.7 * ref)
+    for label, v in NORM_V.items():
+        if label != "momba":
+            for seed, jitter in ((0, -0.01), (1, 0.01)):
+                _make_run(root, ENV_A, label, seed, (v + jitter) * REF_HV[ENV_A])
+    _make_run(root, ENV_B, "capql", 0, 0.3 * REF_HV[ENV_B])
+    _make_run(root, ENV_B, "capql", 1, 0.5 * REF_HV[ENV_B])
+    _make_run(root, ENV_B, "mlp-ce", 0, 0.8 * REF_HV[ENV_B])
+    _make_run(root, ENV_B, "mlp-ce", 1, 0.8 * REF_HV[ENV_B])
+    gpi = Config(algo="gpi-ls", label="gpi-ls")
+    for seed in (0, 1):  # a baseline with fronts of another size
+        _make_run(root, ENV_B, "gpi-ls", seed, 0.6 * REF_HV[ENV_B], config=gpi, points=7)
+    # an unfinished seed of the reference: listed, not used
+    _make_run(root, ENV_B, "momba", 2, 5.0 * REF_HV[ENV_B], last=500)
+    return root
+
+
+def _csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def report(results, tmp_path_factory):
+    """The report of the synthetic results, written once for the tests below."""
+    return write_report(results, tmp_path_factory.mktemp("out") / "report", reps=REPS)
+
+
+def test_report_files(report):
+    out = report.parent
+    assert report.name == "report.md"
+    text = report.read_text()
+    for name in ("runs", "per_task", "curves", "reference_means", "aggregate"):
+        assert _csv(out / "tables" / f"{name}.csv"), name
+    for name in ("norm_ablation", "shapley", "critic_size"):
+        assert _csv(out / "tables" / f"{name}.csv"), name
+    stems = ["aggregate", "norm_shapley", "critic_size"]
+    for env in (ENV_A, ENV_B):
+        slug = env.replace("/", "_")
+        stems += [f"curves_{slug}", f"fronts_{slug}"]
+    for stem in stems:
+        for suffix in (".png", ".pdf"):
+            path = out / "figures" / f"{stem}{suffix}"
+            assert path.is_file() and path.stat().st_size > 0, path
+        assert f"figures/{stem}.png" in text
+    assert sorted(p.stem for p in (out / "figures").glob("*.png")) == sorted(stems)
+    record = json.loads((out / "report.json").read_text())
+    assert record["bootstrap"]["reps"] == REPS
+    for heading in (
+        "## Aggregate",
+        "## Final scores per task",
+        "## Training curves",
+        "## Pareto fronts",
+        "## Normalisation ablation",
+        "## Critic-size study",
+    ):
+        assert heading in text
+    assert "momba-s2" in text and "## Unfinished runs" in text
+
+
+def test_report_values(report):
+    out = report.parent
+    per_task = {(r["env_id"], r["label"]): r for r in _csv(out / "tables" / "per_task.csv")}
+    for env in (ENV_A, ENV_B):
+        ref = per_task[(env, "momba")]
+        assert float(ref["hv_normalised_mean"]) == pytest.approx(1.0)
+        assert int(ref["num_seeds"]) == 2 and int(ref["final_step"]) == 1000
+        assert float(ref["hv_iqm"]) == pytest.approx(REF_HV[env])  # IQM of 2 seeds = mean
+        lo, hi = float(ref["hv_ci_low"]), float(ref["hv_ci_high"])
+        assert 0.9 * REF_HV[env] <= lo <= hi <= 1.1 * REF_HV[env]
+        assert float(ref["eum_iqm"]) == pytest.approx(REF_HV[env] / 100)
+    assert float(per_task[(ENV_B, "capql")]["hv_normalised_mean"]) == pytest.approx(0.4)
+    assert per_task[(ENV_B, "gpi-ls")]["algo"] == "gpi-ls"
+
+    curves = [r for r in _csv(out / "tables" / "curves.csv") if r["label"] == "momba"]
+    hv_a = [float(r["iqm"]) for r in curves if r["env_id"] == ENV_A and r["metric"] == "hv"]
+    assert hv_a == pytest.approx([100.0, 550.0, 1000.0])  # steps 0, 500, 1000
+
+    agg = {(r["label"], r["metric"]): r for r in _csv(out / "tables" / "aggregate.csv")}
+    assert float(agg[("momba", "hv")]["iqm"]) == pytest.approx(1.0)
+    assert float(agg[("momba", "eum")]["iqm"]) == pytest.approx(1.0)
+    assert int(agg[("momba", "hv")]["num_tasks"]) == 2
+    assert float(agg[("simba-w64", "hv")]["iqm"]) == pytest.approx(0.6)  # IQM of .5 .7 .5 .7
+    assert float(agg[("no-norm", "hv")]["iqm"]) == pytest.approx(0.2)
+
+    shapley = {r["component"]: r for r in _csv(out / "tables" / "shapley.csv")}
+    expected = {"FN": 0.175, "ON": 0.5, "WN": 0.125}  # the hand computation above
+    for player, value in expected.items():
+        assert float(shapley[player]["shapley"]) == pytest.approx(value)
+        assert float(shapley[player]["share"]) == pytest.approx(value / 0.8)
+        lo, hi = float(shapley[player]["ci_low"]), float(shapley[player]["ci_high"])
+        assert lo <= value + 1e-9 and value - 1e-9 <= hi
+    cells = {r["label"]: r for r in _csv(out / "tables" / "norm_ablation.csv")}
+    assert set(cells) == set(NORM_V)
+    assert cells["no-on"]["ON"] == "False" and cells["no-on"]["FN"] == "True"
+
+    size = {r["label"]: r for r in _csv(out / "tables" / "critic_size.csv")}
+    assert set(size) == {"momba", "simba-w64", "mlp-ce"}
+    assert int(size["mlp-ce"]["num_tasks"]) == 1  # only ENV_B has every present cell
+    assert float(size["mlp-ce"]["hv_normalised_iqm"]) == pytest.approx(0.8)
+
+    runs = {r["path"]: r for r in _csv(out / "tables" / "runs.csv")}
+    unfinished = runs[f"{ENV_B.replace('/', '_')}/momba-s2"]
+    assert unfinished["finished"] == "False" and unfinished["used"] == "False"
+
+
+def test_report_is_deterministic(results, report):
+    record = json.loads((report.parent / "report.json").read_text())
+    again = build_tables(analyse(collect(results), reps=REPS))
+    assert json.loads(json.dumps(again, default=float)) == record["tables"]
+
+
+def test_reference_and_incomplete_options(results, tmp_path):
+    with pytest.raises(ValueError, match="allowed: .*capql.*momba") as err:
+        write_report(results, tmp_path / "r1", reference="nope", reps=REPS)
+    assert "\n" not in str(err.value)
+    col = collect(results, include_incomplete=True)
+    group = col.groups[(ENV_B, "momba")]
+    assert group.seeds == [0, 1, 2] and group.final_step == 500
+    assert any("final step 500" in n for n in col.notes)
+    analysis = analyse(collect(results), reference="capql", reps=REPS)
+    agg = {(r.label, r.metric): r for m in ("hv", "eum") for r in analysis.aggregate[m]}
+    assert agg[("capql", "hv")].estimate.point == pytest.approx(1.0)
+    assert agg[("capql", "hv")].tasks == (ENV_B,)
+    assert ("no-norm", "hv") not in agg  # capql did not run on ENV_A
+    assert analysis.norm_ablation is None
+    assert any("ablation skipped" in n for n in analysis.notes)
+
+
+def test_user_errors(tmp_path):
+    with pytest.raises(ValueError, match="no run folders under"):
+        collect(tmp_path)
+    with pytest.raises(ValueError, match="not a folder"):
+        collect(tmp_path / "missing")
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "config.json").write_text(json.dumps({"momba_format": 999, "config": {}}))
+    with pytest.raises(ValueError, match="format 999.*this momba reads format") as err:
+        collect(tmp_path)
+    assert "\n" not in str(err.value)
+
+
+def test_cli_parser(tmp_path, capsys):
+    results = tmp_path / "runs"
+    for seed in (0, 1):
+        _make_run(results, ENV_B, "momba", seed, 100.0 + seed)
+    parser = argparse.ArgumentParser(prog="momba")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    out = tmp_path / "cli"
+    args = parser.parse_args(["report", str(results), "--out", str(out), "--reps", str(REPS)])
+    assert args.reference == "momba" and not args.include_incomplete
+    assert run(args) == 0
+    assert (out / "report.md").is_file()
+    assert str(out / "report.md") in capsys.readouterr().out
+    assert "Skipped" in (out / "report.md").read_text()  # no ablation cells: a note, no error
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "x.txt").write_text("mine")
+    args = parser.parse_args(["report", str(results), "--out", str(tmp_path / "busy")])
+    with pytest.raises(ValueError, match="already holds other files"):
+        run(args)

@@ -82,8 +82,17 @@ class RunFolder:
         return self.fronts_dir / f"step_{step:09d}.npz"
 
     # ------------------------------------------------------------------ create
-    def create(self, config_dict: dict[str, Any], version: str) -> None:
-        """Start a new run here; refuse a folder that already holds files."""
+    def create(
+        self, config_dict: dict[str, Any], version: str, extra: dict[str, Any] | None = None
+    ) -> None:
+        """Start a new run here; refuse a folder that already holds files.
+
+        Args:
+            config_dict: the run's :meth:`momba.Config.to_dict`.
+            version: the momba version writing the run.
+            extra: more top-level keys for ``config.json`` (e.g. a baseline's own
+                hyperparameters under ``"baseline"``); :meth:`read_config` ignores them.
+        """
         if self.path.exists() and not self.path.is_dir():
             raise RunFolderError(f"--out {self.path} is a file; allowed: a new or empty folder")
         if self.path.is_dir() and any(self.path.iterdir()):
@@ -92,8 +101,12 @@ class RunFolder:
                 f"--out {self.path} already holds {what}; allowed: a new or empty folder "
                 f"(or continue it with --resume {self.path})"
             )
-        self.fronts_dir.mkdir(parents=True, exist_ok=True)
         record = {"momba_format": FORMAT_VERSION, "momba_version": version, "config": config_dict}
+        for key, value in (extra or {}).items():
+            if key in record:
+                raise ValueError(f"extra config.json key {key!r} is reserved; allowed: other keys")
+            record[key] = value
+        self.fronts_dir.mkdir(parents=True, exist_ok=True)
         atomic_write(self.config_path, json.dumps(record, indent=2, sort_keys=True).encode())
 
     def read_config(self) -> dict[str, Any]:

@@ -1,0 +1,139 @@
+"""morl-baselines methods trained and evaluated under momba's protocol (``momba[baselines]``).
+
+:func:`train_baseline` trains CAPQL (``capql-mb``), GPI-LS (``gpi-ls``) or PGMORL (``pgmorl``)
+from `morl-baselines <https://github.com/LucasAlegre/morl-baselines>`_ 1.3.0 with the
+library's published defaults, on any momba or MO-Gymnasium id, offline (W&B disabled), and
+evaluates it with :func:`momba.evaluation.evaluate_front` (SPEC §4: undiscounted returns,
+deterministic actions, ``eval_prefs`` preferences x ``eval_episodes`` episodes; PGMORL: its
+current population). The run folder has the format of a momba run (``config.json``,
+``metrics.csv``, ``fronts/step_*.npz``, ``front.png``), so ``momba report`` compares baselines
+with Momba. docs/baselines.md lists the defaults and every difference from morl-baselines' own
+evaluation.
+
+Importing this package is cheap: torch and morl-baselines load only when a baseline runs.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from momba.config import Config
+    from momba.training.loop import TrainResult
+
+#: The ``Config.algo`` values this package trains.
+BASELINE_ALGOS: tuple[str, ...] = ("capql-mb", "gpi-ls", "pgmorl")
+
+#: The install command printed by :func:`require_extra`.
+INSTALL_HINT = 'pip install "momba[baselines]"'
+
+# Modules a run of each algo imports (the ones whose absence means "extra not installed").
+_REQUIRED: dict[str, tuple[str, ...]] = {
+    "capql-mb": ("torch", "morl_baselines.multi_policy.capql.capql"),
+    "gpi-ls": ("torch", "morl_baselines.multi_policy.gpi_pd.gpi_pd_continuous_action"),
+    "pgmorl": ("torch", "morl_baselines.multi_policy.pgmorl.pgmorl"),
+}
+
+
+def _check_algo(algo: str) -> None:
+    if algo not in BASELINE_ALGOS:
+        raise ValueError(
+            f"algo={algo!r} is not a baseline; allowed: {', '.join(BASELINE_ALGOS)} "
+            "(algo 'momba' trains with momba.train)"
+        )
+
+
+def require_extra(algo: str) -> None:
+    """Import what ``algo`` needs, or raise a one-line error saying how to install it.
+
+    Args:
+        algo: one of :data:`BASELINE_ALGOS`.
+
+    Raises:
+        ValueError: ``algo 'gpi-ls' needs the baselines extra; install it with:
+            pip install "momba[baselines]"`` (with the missing module named), when torch or
+            morl-baselines (or one of its dependencies, e.g. pycddlib for GPI-LS) is missing;
+            or when ``algo`` is not a baseline.
+    """
+    _check_algo(algo)
+    for module in _REQUIRED[algo]:
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            missing = getattr(e, "name", None) or module
+            raise ValueError(
+                f"algo {algo!r} needs the baselines extra; install it with: {INSTALL_HINT} "
+                f"(missing module: {missing})"
+            ) from None
+
+
+def train_baseline(
+    config: Config,
+    out: str | Path | None = None,
+    progress: bool = True,
+    *,
+    options: dict[str, Any] | None = None,
+) -> TrainResult:
+    """Train the baseline ``config.algo`` on ``config.env_id`` and evaluate it like Momba.
+
+    Of the config, a baseline uses ``env_id``, ``steps``, ``seed``, ``eval_every``,
+    ``eval_prefs``, ``eval_episodes``, ``eval_at_start``, ``algo`` and ``label`` (a label left at
+    ``"momba"`` becomes the algo's name, so reports never mix a baseline with Momba). Its
+    hyperparameters are morl-baselines' published defaults (see each module's ``DEFAULTS``),
+    recorded in ``config.json`` under ``"baseline"``; momba's ``agent.*``, ``buffer_size``,
+    ``learning_starts`` and ``checkpoint_every`` do not apply (a note is printed when they were
+    changed).
+
+    Args:
+        config: the run; ``config.algo`` in :data:`BASELINE_ALGOS`.
+        out: a new or empty run folder; ``None`` keeps results in memory only.
+        progress: show a progress bar over environment steps.
+        options: hyperparameters that replace published defaults (constructor arguments of the
+            morl-baselines class, or the train-loop settings listed in the module's
+            ``TRAIN_DEFAULTS``), e.g. ``{"pop_size": 4}`` for a quick PGMORL check.
+
+    Returns:
+        A :class:`momba.training.loop.TrainResult` (``num_params`` counts the trainable
+        parameters of the baseline's networks).
+
+    Raises:
+        ValueError: one line, for a config that is not a baseline's, a missing extra
+            (see :func:`require_extra`), an unknown option, or an unusable env id.
+    """
+    _check_algo(config.algo)
+    config.validate()
+    require_extra(config.algo)
+    from momba.envs import validate_env_id
+
+    validate_env_id(config.env_id)
+    module = importlib.import_module(f"momba.baselines.{config.algo.replace('-', '_')}")
+    return module.train(config, out, progress=progress, options=dict(options or {}))
+
+
+def resume_baseline(run_dir: str | Path) -> TrainResult:
+    """Baseline runs keep no checkpoint: always raise a one-line error naming the run's algo.
+
+    Args:
+        run_dir: a run folder written by :func:`train_baseline`.
+
+    Raises:
+        ValueError: always (``--resume`` is for Momba runs only).
+    """
+    from momba.training.run_folder import RunFolder
+
+    algo = RunFolder(run_dir).read_config().get("algo", "?")
+    raise ValueError(
+        f"{run_dir} is a {algo!r} baseline run, which keeps no checkpoint and cannot be resumed; "
+        f"start it again in a new folder with: momba train --algo {algo} --out NEW_DIR ..."
+    )
+
+
+__all__ = [
+    "BASELINE_ALGOS",
+    "INSTALL_HINT",
+    "require_extra",
+    "resume_baseline",
+    "train_baseline",
+]

@@ -1,0 +1,168 @@
+"""What every baseline run shares: options, seeding, offline mode, the run folder.
+
+A baseline runs inside :func:`offline_session`: W&B is disabled (``WANDB_MODE=disabled``, and
+every morl-baselines class gets ``log=False``), morl-baselines' ``print`` output goes to
+``RUN/baseline.log`` (or nowhere for an in-memory run), and Python's, NumPy's and torch's
+global generators are seeded from ``config.seed`` (morl-baselines draws from all three).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import random
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from momba.config import Config
+from momba.training.run_folder import RunFolder
+
+#: Name of the file in the run folder that receives morl-baselines' printed output.
+LOG_NAME = "baseline.log"
+
+# Config fields a baseline ignores (morl-baselines' own defaults apply instead).
+_IGNORED = ("agent", "buffer_size", "learning_starts", "checkpoint_every")
+
+
+def split_options(
+    algo: str,
+    options: dict[str, Any],
+    constructor: dict[str, Any],
+    train: dict[str, Any],
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Apply user ``options`` to the published defaults.
+
+    Args:
+        algo: the algo's name, for the error message.
+        options: user overrides, keys from ``constructor`` or ``train``.
+        constructor: the class's published constructor defaults.
+        train: the published settings of its training loop.
+
+    Returns:
+        ``(constructor kwargs, train settings)``, new dicts.
+
+    Raises:
+        ValueError: one line, for a key that is in neither dict.
+    """
+    ctor, loop = dict(constructor), dict(train)
+    for key, value in options.items():
+        if key in ctor:
+            ctor[key] = value
+        elif key in loop:
+            loop[key] = value
+        else:
+            allowed = ", ".join(sorted({*ctor, *loop}))
+            raise ValueError(f"unknown {algo} option {key!r}; allowed: {allowed}")
+    return ctor, loop
+
+
+def prepare_config(config: Config) -> Config:
+    """The validated config, labelled with the algo if its label was left at ``"momba"``."""
+    config = config.validate()
+    if config.label == "momba":
+        config = dataclasses.replace(config, label=config.algo)
+    defaults = Config()
+    changed = [k for k in _IGNORED if getattr(config, k) != getattr(defaults, k)]
+    if changed:
+        print(
+            f"note: {config.algo} ignores momba's {', '.join(changed)} settings; it uses "
+            "morl-baselines' defaults (recorded in config.json under 'baseline')",
+            file=sys.stderr,
+        )
+    return config
+
+
+def create_folder(
+    config: Config, out: str | Path | None, baseline: dict[str, Any]
+) -> RunFolder | None:
+    """Create the run folder with ``config.json`` (``baseline`` stored beside the config)."""
+    if out is None:
+        return None
+    from momba import __version__
+
+    folder = RunFolder(out)
+    folder.create(config.to_dict(), __version__, extra={"baseline": baseline})
+    return folder
+
+
+def library_info(cls: type) -> dict[str, Any]:
+    """Library, versions and class name of a morl-baselines class, for ``config.json``."""
+    import morl_baselines
+    import torch
+
+    return {
+        "library": "morl-baselines",
+        "library_version": morl_baselines.__version__,
+        "torch_version": torch.__version__,
+        "class": f"{cls.__module__}.{cls.__qualname__}",
+    }
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python's ``random``, NumPy's global generator and torch's CPU generator."""
+    import torch
+
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+@contextlib.contextmanager
+def offline_session(folder: RunFolder | None, seed: int) -> Iterator[None]:
+    """Run a baseline offline and seeded; capture its printed output.
+
+    Args:
+        folder: the run folder (its ``baseline.log`` receives the output) or ``None``.
+        seed: the run's seed.
+    """
+    saved = {k: os.environ.get(k) for k in ("WANDB_MODE", "WANDB_SILENT")}
+    os.environ["WANDB_MODE"] = "disabled"
+    os.environ["WANDB_SILENT"] = "true"
+    log_path = os.devnull if folder is None else folder.path / LOG_NAME
+    try:
+        with open(log_path, "a") as log, contextlib.redirect_stdout(log):
+            seed_everything(seed)
+            yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def seeded_env(env_id: str, seed: int):
+    """A single env (momba's ``make_env``), its first reset and action space seeded."""
+    from momba.envs import make_env
+
+    env = make_env(env_id)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    return env
+
+
+def count_params(*modules: Any) -> int:
+    """Trainable parameters of torch modules."""
+    return int(sum(p.numel() for m in modules for p in m.parameters() if p.requires_grad))
+
+
+def tick_on_update(agent: Any, recorder: Any, every: int = 100) -> None:
+    """Move ``recorder``'s progress bar from inside ``agent.update`` every ``every`` steps.
+
+    morl-baselines' off-policy agents call ``update`` once per environment step (after their
+    ``learning_starts``); wrapping it keeps the bar moving between evaluations.
+    """
+    original = agent.update
+
+    def update(*args: Any, **kwargs: Any) -> Any:
+        result = original(*args, **kwargs)
+        if agent.global_step % every == 0:
+            recorder.tick(agent.global_step)
+        return result
+
+    agent.update = update

@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``report`` alone (``python -m momba.report.cli``), as ``momba`` would."""
+    """Run ``report`` alone with ``argv`` (the arguments after ``momba report``)."""
     parser = argparse.ArgumentParser(prog="momba")
     add_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["report", *(sys.argv[1:] if argv is None else argv)])
@@ -95,7 +95,3 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"momba: error: {e}", file=sys.stderr)
         return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

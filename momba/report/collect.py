@@ -21,7 +21,7 @@ import numpy as np
 from momba.training.run_folder import RunFolder
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Run:
     """One run folder's results.
 
@@ -67,7 +67,7 @@ class Run:
         return folder.read_front(step)
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Group:
     """The seeds of one variant on one task, aligned on their common evaluation steps.
 

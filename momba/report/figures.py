@@ -73,7 +73,8 @@ def plot_curves(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
             hi = np.array([e.high for e in est])
             width = 2.0 if label == analysis.reference else 1.2
             n = len(gs.group.runs)
-            ax.plot(x, y, color=colour[label], lw=width, label=f"{label} (n={n})")
+            marker = "o" if len(x) == 1 else None
+            ax.plot(x, y, color=colour[label], lw=width, marker=marker, label=f"{label} (n={n})")
             ax.fill_between(x, lo, hi, color=colour[label], alpha=0.15, lw=0)
         ax.set_xlabel("environment steps")
         ax.set_ylabel(f"{name} (IQM over seeds)")
@@ -106,10 +107,16 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
                     f"{run.path}: no front file for step {gs.group.final_step}; not plotted"
                 )
                 continue
-            fronts.setdefault(label, []).append((run.seed, np.asarray(arrays["returns"], float)))
+            returns = np.asarray(arrays["returns"], dtype=np.float64)
+            returns = returns[np.isfinite(returns).all(axis=1)]
+            if len(returns):
+                fronts.setdefault(label, []).append((run.seed, returns))
     if not fronts:
         return []
     d = next(iter(fronts.values()))[0][1].shape[1]
+    for label in [lab for lab, runs in fronts.items() if any(r.shape[1] != d for _, r in runs)]:
+        analysis.notes.append(f"{env_id} / {label}: fronts with other than {d} objectives")
+        del fronts[label]
     pairs = [(i, j) for i in range(d) for j in range(i + 1, d)]
     if len(pairs) == 1:
         cols = min(4, len(fronts))
@@ -131,9 +138,11 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
     for label, (i, j), k in cells:
         ax = flat[k]
         runs = fronts[label]
-        for s, (_, returns) in enumerate(runs):
+        for s, (seed, returns) in enumerate(runs):
             c = cmap(s / max(1, len(runs) - 1))
-            ax.scatter(returns[:, i], returns[:, j], s=6, color=c, alpha=0.5, lw=0)
+            ax.scatter(
+                returns[:, i], returns[:, j], s=6, color=c, alpha=0.5, lw=0, label=f"seed {seed}"
+            )
             nd = pareto_front(returns)
             ax.scatter(nd[:, i], nd[:, j], s=12, facecolors="none", edgecolors=[c], lw=0.6)
         ax.set_title(f"{label} ({len(runs)} seeds)", fontsize=9)
@@ -141,6 +150,7 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
         ax.set_ylabel(f"objective {j + 1}", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
+    flat[0].legend(fontsize=6, loc="best", markerscale=1.5)
     for ax in flat[len(cells) :]:
         ax.set_visible(False)
     fig.suptitle(

@@ -460,7 +460,7 @@ def _markdown(
     md += ["## Critic-size study", ""]
     size_rows, size_tasks = analysis.critic_size
     if not size_rows:
-        md += ["*Skipped: no runs of the critic-size presets (see Notes).*", ""]
+        md += ["*Skipped: it needs runs of at least two critic-size presets (see Notes).*", ""]
     else:
         md += [
             f"Final normalised HV against critic width over the {len(size_tasks)} task(s) every "

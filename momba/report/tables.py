@@ -356,18 +356,19 @@ def norm_ablation(analysis: Analysis) -> NormAblation | None:
 def critic_size(analysis: Analysis) -> tuple[list[CriticSizeRow], tuple[str, ...]]:
     """The critic-size study: rows for the grid cells present, and the tasks used.
 
-    Cells are the :data:`momba.config.CRITIC_SIZE_GRID` presets with normalised HV;
-    each is aggregated over the tasks that every present cell ran.
+    Cells are the :data:`momba.config.CRITIC_SIZE_GRID` presets with normalised HV
+    (at least two, else a note and no rows); each is aggregated over the tasks that
+    every present cell ran.
     """
     from momba.config import CRITIC_SIZE_GRID
 
     normalised = analysis.normalised["hv"]
     present = {label for _, label in normalised}
     grid = [row for row in CRITIC_SIZE_GRID if row[3] in present]
-    if not grid:
+    if len(grid) < 2:
         analysis.notes.append(
-            "critic-size study skipped: no runs of any critic-size preset "
-            "(momba.config.CRITIC_SIZE_GRID)"
+            "critic-size study skipped: it needs runs of at least two critic-size presets "
+            f"(momba.config.CRITIC_SIZE_GRID); found {', '.join(r[3] for r in grid) or 'none'}"
         )
         return [], ()
     tasks = _common_tasks(normalised, [row[3] for row in grid])

@@ -45,33 +45,37 @@ def main() -> None:
 
     trainer = Trainer(config, progress=False)
     fns, agent = trainer.fns, trainer.agent
-    env, state = trainer.env, trainer.state
-    # (b) env step + explore, over whole episodes with random policy actions
-    obs, _ = env.reset(seed=0)
-    pref = np.full(agent.reward_dim, 1.0 / agent.reward_dim)
+    env, state = trainer.env, trainer.state  # one seed: a batch of 1 env, stacked state
+    yes, no = np.array([True]), np.array([False])
+    # (b) env step + explore, over whole episodes with policy actions
+    obs = env.reset([0])
+    pref = np.full((1, agent.reward_dim), 1.0 / agent.reward_dim)
     times = []
-    for _ in range(300):
+    for k in range(300):
         t = time.perf_counter()
-        state, action = fns["explore"](state, obs, pref, random=False)
-        obs, _, term, trunc, _ = env.step(np.asarray(action))
+        state, action = fns["explore"](state, obs, pref, no, yes)
+        action = np.asarray(action)
+        obs, _, term, trunc = env.step(action, yes)
         times.append(time.perf_counter() - t)
-        if term or trunc:
-            obs, _ = env.reset()
+        if term[0] or trunc[0]:
+            obs = env.reset([k + 1])
     env_ms = 1e3 * float(np.median(times))
     # (a) one update on a replay batch (fill the buffer with the steps above)
+    buffer = trainer.seeds[0].buffer
     for _ in range(config.agent.batch_size):
-        trainer.buffer.add(obs, np.asarray(action), np.zeros(agent.reward_dim), obs, False, pref)
+        buffer.add(obs[0], action[0], np.zeros(agent.reward_dim), obs[0], False, pref[0])
     times = []
     for _ in range(20):
-        batch = trainer.buffer.sample(config.agent.utd, config.agent.batch_size)
+        batch = buffer.sample(config.agent.utd, config.agent.batch_size)
+        batch = jax.tree_util.tree_map(lambda x: x[None], batch)
         t = time.perf_counter()
-        state, _ = fns["train_step"](state, batch)
+        state, _ = fns["train_step"](state, batch, None)
         jax.block_until_ready(state)
         times.append(time.perf_counter() - t)
     update_ms = 1e3 * float(np.median(times))
     # (c) the loop itself; its evaluation (at the last step) is excluded via sps
     trainer = Trainer(config, progress=False)
-    result = trainer.run()
+    result = trainer.run()[0]
     loop_ms = 1e3 / result.rows[-1]["sps"]
     # the first `warmup` steps are random (no update): remove their update-free share
     expected_ms = (warmup * env_ms + args.steps * (env_ms + update_ms)) / (warmup + args.steps)

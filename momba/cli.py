@@ -52,6 +52,20 @@ def _train_parser(sub) -> None:
     )
     p.add_argument("--seed", type=int, default=DEMO["seed"], help="seed (default %(default)s)")
     p.add_argument(
+        "--seeds",
+        type=parse_seeds,
+        default=None,
+        metavar="LIST",
+        help="train several seeds together in one process, e.g. 0-9 or 0,3,5-7 (one "
+        "vmap-ed update; each seed gets its own run folder OUT/seed_<k>)",
+    )
+    p.add_argument(
+        "--algo",
+        default="momba",
+        help="momba (default) or a morl-baselines method: capql-mb, gpi-ls, pgmorl "
+        '(needs pip install "momba[baselines]")',
+    )
+    p.add_argument(
         "--out",
         type=Path,
         default=None,
@@ -96,7 +110,8 @@ def _train_parser(sub) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="continue the interrupted run in DIR (other flags are ignored)",
+        help="continue the interrupted run in DIR, or all seed_<k> runs in DIR (other flags "
+        "are ignored)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -108,6 +123,26 @@ def _evaluate_parser(sub) -> None:
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument("--seed", type=int, default=0, help="base seed of the evaluation episodes")
     p.add_argument("--no-progress", action="store_true")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """Seeds from ``"0-9"``, ``"0,3,5-7"`` or ``"4"``; a one-line error otherwise."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            low, sep, high = part.strip().partition("-")
+            lo = int(low)
+            hi = int(high) if sep else lo
+            if lo < 0 or hi < lo:
+                raise ValueError
+            seeds.extend(range(lo, hi + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is invalid; allowed: seeds >= 0 like 0-9 or 0,3,5-7"
+        ) from None
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"{text!r} repeats a seed; allowed: distinct seeds")
+    return seeds
 
 
 def build_config(args: argparse.Namespace):
@@ -123,6 +158,7 @@ def build_config(args: argparse.Namespace):
         ("eval_prefs", args.eval_prefs),
         ("eval_episodes", args.eval_episodes),
         ("checkpoint_every", args.checkpoint_every),
+        ("algo", args.algo),
     ]:
         config = override(config, key, value)
     for item in args.overrides:
@@ -133,31 +169,53 @@ def build_config(args: argparse.Namespace):
     return config.validate()
 
 
-def _cmd_train(args: argparse.Namespace) -> int:
-    from momba.training.loop import resume, train
+def _resume_dirs(path: Path) -> list[Path]:
+    """The run folders ``--resume PATH`` continues: PATH itself, or its ``seed_<k>`` runs."""
+    if (path / "config.json").is_file():
+        return [path]
+    seeds = sorted(path.glob("seed_*/config.json"), key=lambda p: int(p.parent.name[5:]))
+    if not seeds:
+        raise ValueError(
+            f"--resume {path} is not a momba run folder; allowed: a folder with config.json "
+            "or with seed_<k> run folders"
+        )
+    return [p.parent for p in seeds]
 
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from momba.training.loop import resume_seeds, seed_folders, train_seeds
+
+    progress = not args.no_progress
     if args.resume is not None:
-        result = resume(args.resume, progress=not args.no_progress)
+        results = resume_seeds(_resume_dirs(args.resume), progress=progress)
     else:
         config = build_config(args)
         from momba.envs import validate_env_id
 
         validate_env_id(config.env_id)
+        seeds = args.seeds or [config.seed]
         out = args.out
         if out is None:
             name = config.env_id.replace("/", "-")
-            out = (
-                Path("runs")
-                / f"{name}-{args.preset}-s{config.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
-            )
-        result = train(config, out, progress=not args.no_progress)
-    last = result.rows[-1] if result.rows else {}
-    print(
-        f"run folder: {result.run_dir}\n"
-        f"step {last.get('step')}: HV {last.get('hv', float('nan')):.6g}  "
-        f"EUM {last.get('eum', float('nan')):.6g}  cardinality {last.get('cardinality')}  "
-        f"parameters {result.num_params['total']:,}"
-    )
+            tag = f"s{config.seed}" if args.seeds is None else f"s{seeds[0]}-{seeds[-1]}"
+            out = Path("runs") / f"{name}-{args.preset}-{tag}-{time.strftime('%Y%m%d-%H%M%S')}"
+        if config.algo != "momba":
+            if args.seeds is not None:
+                raise ValueError(f"--seeds is for --algo momba; run {config.algo} once per seed")
+            from momba.baselines import train_baseline
+
+            results = [train_baseline(config, out, progress=progress)]
+        else:
+            outs = [out] if args.seeds is None else seed_folders(out, seeds)
+            results = train_seeds(config, seeds, outs, progress=progress)
+    for result in results:
+        last = result.rows[-1] if result.rows else {}
+        print(
+            f"run folder: {result.run_dir}\n"
+            f"step {last.get('step')}: HV {last.get('hv', float('nan')):.6g}  "
+            f"EUM {last.get('eum', float('nan')):.6g}  cardinality {last.get('cardinality')}  "
+            f"parameters {result.num_params['total']:,}"
+        )
     return 0
 
 
@@ -401,12 +459,16 @@ def main(argv: list[str] | None = None) -> int:
     _evaluate_parser(sub)
     sub.add_parser("presets", help="list the named configs")
     _params_parser(sub)
+    from momba import report
+
+    report.add_parser(sub)
     args = parser.parse_args(argv)
     commands = {
         "train": _cmd_train,
         "evaluate": _cmd_evaluate,
         "presets": _cmd_presets,
         "params": _cmd_params,
+        "report": report.run,
     }
     try:
         return commands[args.command](args)

@@ -187,7 +187,7 @@ class Config:
             raise ValueError(f"agent.tau={a.tau} is invalid; allowed: a number in (0, 1]")
         if self.algo not in ALGOS:
             raise ValueError(f"algo={self.algo!r} is unknown; allowed: {', '.join(ALGOS)}")
-        if not self.label or any(c in self.label for c in '/\\'):
+        if not self.label or any(c in self.label for c in "/\\"):
             raise ValueError(
                 f"label={self.label!r} is invalid; allowed: a non-empty name without slashes"
             )

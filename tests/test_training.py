@@ -45,26 +45,28 @@ def test_resume_after_interrupt_is_identical(tiny, tmp_path, monkeypatch):
     reference = train(tiny(), tmp_path / "ref", progress=False)
 
     out = tmp_path / "run"
-    real_make_env = loop.make_env
+    real_make_env = loop.make_batched_env
     calls = {"n": 0}
 
-    def make_interrupting_env(env_id):
-        env = real_make_env(env_id)
+    def make_interrupting_env(env_id, num_envs):
+        env = real_make_env(env_id, num_envs)
+        if num_envs > 1:  # the evaluation env
+            return env
         step = env.step
 
-        def interrupting_step(action):
+        def interrupting_step(*args):
             calls["n"] += 1
             if calls["n"] == 333:  # mid-episode, after an evaluation and checkpoints
                 raise KeyboardInterrupt
-            return step(action)
+            return step(*args)
 
         env.step = interrupting_step
         return env
 
-    monkeypatch.setattr(loop, "make_env", make_interrupting_env)
+    monkeypatch.setattr(loop, "make_batched_env", make_interrupting_env)
     with pytest.raises(KeyboardInterrupt):
         train(tiny(), out, progress=False)
-    monkeypatch.setattr(loop, "make_env", real_make_env)
+    monkeypatch.setattr(loop, "make_batched_env", real_make_env)
     assert RunFolder(out).checkpoint_path.is_file()
     resumed = resume(out, progress=False)
     assert comparable(resumed.rows) == comparable(reference.rows)

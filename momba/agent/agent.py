@@ -488,3 +488,79 @@ def compiled(agent: Agent) -> dict[str, Any]:
         "train_step": jax.jit(agent.train_step, donate_argnums=0),
         "act": jax.jit(agent.act),
     }
+
+
+# ----------------------------------------------------------------- many seeds
+def stack_states(states: list[Any]) -> Any:
+    """Stack pytrees of one structure along a new leading seed axis ``(N, ...)``."""
+    return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *states)
+
+
+def seed_slice(states: Any, i: int) -> Any:
+    """Seed ``i`` of a pytree stacked by :func:`stack_states`."""
+    return jax.tree_util.tree_map(lambda leaf: leaf[i], states)
+
+
+def _select(mask: jax.Array, new: Any, old: Any) -> Any:
+    """Per seed, ``new`` where ``mask`` (shape ``(N,)``) is true, else ``old``."""
+
+    def pick(n: jax.Array, o: jax.Array) -> jax.Array:
+        return jnp.where(mask.reshape(mask.shape + (1,) * (n.ndim - 1)), n, o)
+
+    return jax.tree_util.tree_map(pick, new, old)
+
+
+@functools.lru_cache(maxsize=16)
+def compiled_seeds(agent: Agent) -> dict[str, Any]:
+    """Jitted functions of ``N`` independent seeds of one agent, ``vmap``-ed over seeds.
+
+    Every state leaf and every input has a leading seed axis ``N`` (states stacked
+    by :func:`stack_states`). Each function takes boolean ``(N,)`` masks: a seed
+    whose mask is false keeps its state exactly, so seeds at different steps (a
+    resumed run catching up) share one call. Seed ``i``'s numbers are those of
+    :func:`compiled` on its own, up to float reassociation inside batched kernels.
+
+    * ``explore(state, obs (N, obs_dim), pref (N, d), random (N,), active (N,))``
+      -> ``(state, actions (N, |A|))``: ``random`` picks the uniform action (both
+      actions use the same key split, as :meth:`Agent.explore` does).
+    * ``observe_reward(state, reward (N, d), done (N,), active (N,)) -> state``.
+    * ``train_step(state, batches, learn (N,) or None) -> (state, metrics (N,))``:
+      ``batches`` fields ``(N, utd, B, ...)``; ``learn=None`` updates every seed.
+    """
+
+    def explore_one(actor, obs_stats, key, obs, pref, random):
+        new_stats, new_key, uniform = agent.explore_parts(actor, obs_stats, key, obs, pref, True)
+        _, _, policy = agent.explore_parts(actor, obs_stats, key, obs, pref, False)
+        return new_stats, new_key, jnp.where(random, uniform, policy)
+
+    @jax.jit
+    def explore_parts(actor, obs_stats, key, obs, pref, random, active):
+        new_stats, new_key, action = jax.vmap(explore_one)(actor, obs_stats, key, obs, pref, random)
+        obs_stats, key = _select(active, (new_stats, new_key), (obs_stats, key))
+        return obs_stats, key, action
+
+    def explore(state: AgentState, obs, pref, random, active):
+        obs_stats, key, action = explore_parts(
+            state.actor, state.obs_stats, state.key, obs, pref, random, active
+        )
+        return state.replace(obs_stats=obs_stats, key=key), action
+
+    gamma = agent.config.gamma
+
+    @jax.jit
+    def reward_update(stats, reward, done, active):
+        new = jax.vmap(lambda s, r, d: update_reward_scale(s, r, d, gamma))(stats, reward, done)
+        return _select(active, new, stats)
+
+    def observe_reward(state: AgentState, reward, done, active) -> AgentState:
+        return state.replace(reward_stats=reward_update(state.reward_stats, reward, done, active))
+
+    def train_step(state: AgentState, batches: Batch, learn):
+        new, metrics = jax.vmap(agent.train_step)(state, batches)
+        return (new if learn is None else _select(learn, new, state)), metrics
+
+    return {
+        "explore": explore,
+        "observe_reward": observe_reward,
+        "train_step": jax.jit(train_step, donate_argnums=0),
+    }

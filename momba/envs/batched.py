@@ -76,23 +76,26 @@ class BatchedEnv(ABC):
     running: np.ndarray
 
     @abstractmethod
-    def reset(self, seeds: Sequence[int]) -> np.ndarray:
-        """Start ``N`` episodes, episode ``i`` seeded exactly as ``env.reset(seed=seeds[i])``.
+    def reset(self, seeds: Sequence[int], indices: Sequence[int] | None = None) -> np.ndarray:
+        """Start episodes, episode ``i`` seeded exactly as ``env.reset(seed=seeds[i])``.
 
         Args:
-            seeds: ``N`` integer seeds.
+            seeds: one integer seed per reset env.
+            indices: the envs to reset (default: all ``N``); the others go on untouched.
 
         Returns:
-            Observations, float64 of shape ``(N, obs_dim)``.
+            Observations of all ``N`` envs, float64 of shape ``(N, obs_dim)``.
 
         """
 
     @abstractmethod
-    def step(self, actions: np.ndarray) -> StepResult:
+    def step(self, actions: np.ndarray, mask: np.ndarray | None = None) -> StepResult:
         """Step the running environments with clipped actions.
 
         Args:
             actions: Shape ``(N, act_dim)``; rows of stopped envs are ignored.
+            mask: Bool ``(N,)``: step only these of the running envs (default: all);
+                the others keep their state and return zero rewards and no done flags.
 
         Returns:
             ``(obs (N, obs_dim) float64, rewards (N, d) float32, terminated (N,) bool,
@@ -112,11 +115,27 @@ class BatchedEnv(ABC):
             )
         return np.clip(actions, self.action_low, self.action_high)
 
-    def _check_seeds(self, seeds: Sequence[int]) -> list[int]:
+    def _check_seeds(
+        self, seeds: Sequence[int], indices: Sequence[int] | None
+    ) -> tuple[list[int], list[int]]:
+        """``(seeds, indices)`` as int lists, one seed per reset env."""
+        indices = list(range(self.num_envs)) if indices is None else [int(i) for i in indices]
         seeds = [int(s) for s in seeds]
-        if len(seeds) != self.num_envs:
-            raise ValueError(f"need {self.num_envs} seeds, got {len(seeds)}")
-        return seeds
+        if len(seeds) != len(indices):
+            raise ValueError(f"need {len(indices)} seeds, got {len(seeds)}")
+        bad = [i for i in indices if not 0 <= i < self.num_envs]
+        if bad:
+            raise ValueError(f"env index {bad[0]} is invalid; allowed: 0..{self.num_envs - 1}")
+        return seeds, indices
+
+    def _active(self, mask: np.ndarray | None) -> np.ndarray:
+        """The envs a step moves: running ones, restricted to ``mask``."""
+        if mask is None:
+            return self.running.copy()
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"mask must have shape ({self.num_envs},), got {mask.shape}")
+        return self.running & mask
 
     def __enter__(self) -> BatchedEnv:
         return self
@@ -216,18 +235,20 @@ class MujocoBatchedEnv(BatchedEnv):
         for future in futures:
             future.result()
 
-    def reset(self, seeds: Sequence[int]) -> np.ndarray:
-        """Start ``N`` episodes; episode ``i`` uses ``seeding.np_random(seeds[i])``.
+    def reset(self, seeds: Sequence[int], indices: Sequence[int] | None = None) -> np.ndarray:
+        """Start episodes; episode ``i`` uses ``seeding.np_random(seeds[i])``.
 
         Args:
-            seeds: ``N`` integer seeds.
+            seeds: one integer seed per reset env.
+            indices: the envs to reset (default: all ``N``).
 
         Returns:
-            Observations, float64 of shape ``(N, obs_dim)``.
+            Observations of all ``N`` envs, float64 of shape ``(N, obs_dim)``.
 
         """
-        seeds = self._check_seeds(seeds)
-        for i, (seed, data) in enumerate(zip(seeds, self.datas, strict=True)):
+        seeds, indices = self._check_seeds(seeds, indices)
+        for i, seed in zip(indices, seeds, strict=True):
+            data = self.datas[i]
             rng, _ = seeding.np_random(seed)
             mujoco.mj_resetData(self.model, data)
             qpos, qvel = self.task.reset_noise(rng, self._init_qpos, self._init_qvel)
@@ -237,17 +258,17 @@ class MujocoBatchedEnv(BatchedEnv):
             if self._rne:
                 mujoco.mj_rnePostConstraint(self.model, data)
             self._copy_out(i)
-        self.running[:] = True
-        self.elapsed[:] = 0
+        self.running[indices] = True
+        self.elapsed[indices] = 0
         return self.task.observation(self._fields(self._buffers))
 
-    def step(self, actions: np.ndarray) -> StepResult:
+    def step(self, actions: np.ndarray, mask: np.ndarray | None = None) -> StepResult:
         """Step the running environments (see :meth:`BatchedEnv.step`)."""
         clipped = self._clip(actions)
+        active = self._active(mask)
         for name, buf in self._buffers.items():
             np.copyto(self._previous[name], buf)
         np.copyto(self._ctrl, clipped)
-        active = self.running.copy()
         self._run_active(active)
 
         after = self._fields(self._buffers)
@@ -304,22 +325,22 @@ class GymnasiumBatchedEnv(BatchedEnv):
         self.running = np.zeros(num_envs, dtype=bool)
         self._obs = np.zeros((num_envs, self.obs_dim), dtype=np.float64)
 
-    def reset(self, seeds: Sequence[int]) -> np.ndarray:
-        """Reset env ``i`` with ``seed=seeds[i]``; returns float64 ``(N, obs_dim)``."""
-        seeds = self._check_seeds(seeds)
-        for i, (env, seed) in enumerate(zip(self.envs, seeds, strict=True)):
-            obs, _ = env.reset(seed=seed)
+    def reset(self, seeds: Sequence[int], indices: Sequence[int] | None = None) -> np.ndarray:
+        """Reset env ``indices[j]`` with ``seed=seeds[j]``; returns float64 ``(N, obs_dim)``."""
+        seeds, indices = self._check_seeds(seeds, indices)
+        for i, seed in zip(indices, seeds, strict=True):
+            obs, _ = self.envs[i].reset(seed=seed)
             self._obs[i] = np.asarray(obs, dtype=np.float64).reshape(-1)
-        self.running[:] = True
+        self.running[indices] = True
         return self._obs.copy()
 
-    def step(self, actions: np.ndarray) -> StepResult:
+    def step(self, actions: np.ndarray, mask: np.ndarray | None = None) -> StepResult:
         """Step the running environments (see :meth:`BatchedEnv.step`)."""
         clipped = self._clip(actions)
         rewards = np.zeros((self.num_envs, self.reward_dim), dtype=np.float32)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)
-        for i in np.flatnonzero(self.running):
+        for i in np.flatnonzero(self._active(mask)):
             obs, reward, term, trunc, _ = self.envs[i].step(clipped[i])
             self._obs[i] = np.asarray(obs, dtype=np.float64).reshape(-1)
             rewards[i] = np.asarray(reward, dtype=np.float32)

@@ -27,7 +27,7 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from momba.agent import Agent, ReplayBuffer, compiled
+from momba.agent import Agent, ReplayBuffer, compiled, compiled_seeds, seed_slice, stack_states
 from momba.config import Config, from_dict
 from momba.envs import make_batched_env, make_env
 from momba.evaluation import FrontEvaluation, evaluate_front
@@ -106,194 +106,320 @@ def _sigterm_as_interrupt():
         signal.signal(signal.SIGTERM, previous)
 
 
+@dataclasses.dataclass
+class _Seed:
+    """Host-side state of one seed of a :class:`Trainer`: what its checkpoint holds."""
+
+    config: Config
+    folder: RunFolder | None
+    buffer: ReplayBuffer
+    rng: np.random.Generator
+    step: int = 0
+    episodes: int = 0
+    wall_s: float = 0.0
+    rows: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    last_train: dict[str, float] = dataclasses.field(default_factory=dict)
+    front: FrontEvaluation | None = None
+    # loop bookkeeping (not checkpointed: rebuilt from `step` at an episode boundary)
+    obs: np.ndarray | None = None
+    pref: np.ndarray | None = None
+    episode_over: bool = True
+    next_checkpoint: int = 0
+    interval_step: int = 0
+    interval_train_s: float = 0.0
+
+
+def _same_run_but_seed(configs: list[Config]) -> None:
+    """Seeds trained together must share every other field (they share one agent)."""
+    first = {**configs[0].to_dict(), "seed": None}
+    for config in configs[1:]:
+        other = {**config.to_dict(), "seed": None}
+        if other != first:
+            diff = sorted(k for k in first if first[k] != other[k])
+            raise ValueError(
+                f"runs trained together differ in {', '.join(diff)}; allowed: configs that "
+                "differ only in seed"
+            )
+    seeds = [c.seed for c in configs]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds {seeds} repeat; allowed: distinct seeds")
+
+
 class Trainer:
-    """One training run; :meth:`run` drives it to ``config.steps``.
+    """``N`` seeds of one config trained in lockstep; :meth:`run` drives them to ``steps``.
+
+    The agent states of all seeds are stacked on a leading seed axis and updated
+    by one ``vmap``-ed, jitted call (:func:`momba.agent.compiled_seeds`); the ``N``
+    training environments step as one :class:`momba.envs.BatchedEnv`. Everything
+    else is per seed and exactly what a single-seed run keeps: its replay buffer,
+    host generator, episode and step counters, metrics rows, run folder and
+    checkpoints (written at *its* episode boundaries). So every seed's folder is a
+    single-seed run folder, and ``N = 1`` is the plain single-seed run.
+
+    Seeds restored from checkpoints at different steps catch up first: each loop
+    tick advances only the seeds at the lowest step, the others keep their state.
 
     Args:
-        config: the run's config (validated).
-        out: run folder, or ``None`` to keep everything in memory.
+        configs: one config per seed, equal except for ``seed`` (validated).
+        outs: one run folder per seed, or ``None`` to keep everything in memory.
         progress: show a tqdm progress bar.
     """
 
-    def __init__(self, config: Config, out: str | Path | None = None, progress: bool = True):
-        self.config = config.validate()
-        self.folder = RunFolder(out) if out is not None else None
+    def __init__(
+        self,
+        configs: Config | list[Config],
+        outs: str | Path | None | list[str | Path | None] = None,
+        progress: bool = True,
+    ):
+        configs = [configs] if isinstance(configs, Config) else list(configs)
+        if not configs:
+            raise ValueError("no seeds to train; allowed: at least one config")
+        outs = [outs] * len(configs) if not isinstance(outs, list) else outs
+        if len(outs) != len(configs):
+            raise ValueError(f"{len(outs)} run folders for {len(configs)} seeds; need one each")
+        self.configs = [c.validate() for c in configs]
+        _same_run_but_seed(self.configs)
+        self.config = c = self.configs[0]
         self.progress = progress
-        self.env = make_env(config.env_id)
-        self.agent = build_agent(config, self.env)
-        self.fns = compiled(self.agent)
-        agent_seed, buffer_seed, host_seed = _seeds(config.seed)
-        self.state = self.agent.init(agent_seed)
-        self.buffer = ReplayBuffer(
-            min(config.buffer_size, config.steps),
-            self.agent.obs_dim,
-            self.agent.action_dim,
-            self.agent.reward_dim,
-            buffer_seed,
-        )
-        self.rng = np.random.Generator(np.random.PCG64(host_seed))
-        self.eval_prefs = equally_spaced_preferences(self.agent.reward_dim, config.eval_prefs)
+        self.env = make_batched_env(c.env_id, len(configs))
+        probe = make_env(c.env_id)
+        self.agent = build_agent(c, probe)
+        probe.close()
+        self.fns = compiled_seeds(self.agent)
+        self.act = compiled(self.agent)["act"]
+        states, self.seeds = [], []
+        for config, out in zip(self.configs, outs, strict=True):
+            agent_seed, buffer_seed, host_seed = _seeds(config.seed)
+            states.append(self.agent.init(agent_seed))
+            buffer = ReplayBuffer(
+                min(c.buffer_size, c.steps),
+                self.agent.obs_dim,
+                self.agent.action_dim,
+                self.agent.reward_dim,
+                buffer_seed,
+            )
+            rng = np.random.Generator(np.random.PCG64(host_seed))
+            folder = RunFolder(out) if out is not None else None
+            self.seeds.append(_Seed(config, folder, buffer, rng))
+        self.template = states[0]
+        self.state = stack_states(states)
+        self.eval_prefs = equally_spaced_preferences(self.agent.reward_dim, c.eval_prefs)
         self.eval_env = None
-        self.step = 0
-        self.episodes = 0
-        self.wall_s = 0.0
-        self.rows: list[dict[str, Any]] = []
-        self.last_train: dict[str, float] = {}
-        self.front: FrontEvaluation | None = None
+        self.wall_s = 0.0  # wall-clock seconds of all sessions of this (joint) run
+
+    @property
+    def num_seeds(self) -> int:
+        """Seeds trained together, ``N``."""
+        return len(self.seeds)
 
     # ------------------------------------------------------------ checkpoint
-    def save(self) -> None:
-        """Write the checkpoint (only valid at an episode boundary or at the end)."""
-        if self.folder is None:
+    def save(self, i: int) -> None:
+        """Write seed ``i``'s checkpoint (valid at its episode boundary or at its end)."""
+        s = self.seeds[i]
+        if s.folder is None:
             return
-        buf = self.buffer.state_dict()
-        arrays = {**flatten_state(self.state), **buf["arrays"]}
+        buf = s.buffer.state_dict()
+        arrays = {**flatten_state(seed_slice(self.state, i)), **buf["arrays"]}
         meta = {
-            "config": self.config.to_dict(),
-            "step": self.step,
-            "episodes": self.episodes,
-            "wall_s": self.wall_s,
-            "rows": self.rows,
-            "last_train": self.last_train,
-            "host_rng": self.rng.bit_generator.state,
+            "config": s.config.to_dict(),
+            "step": s.step,
+            "episodes": s.episodes,
+            "wall_s": self._wall(),
+            "rows": s.rows,
+            "last_train": s.last_train,
+            "host_rng": s.rng.bit_generator.state,
             "buffer": buf["meta"],
-            "finished": self.step >= self.config.steps,
+            "finished": s.step >= s.config.steps,
         }
-        save_checkpoint(self.folder.checkpoint_path, arrays, meta)
+        save_checkpoint(s.folder.checkpoint_path, arrays, meta)
 
-    def restore(self) -> None:
-        """Load the folder's checkpoint into this trainer."""
-        path = self.folder.checkpoint_path
+    def restore(self, i: int) -> None:
+        """Load seed ``i``'s checkpoint from its run folder."""
+        s = self.seeds[i]
+        path = s.folder.checkpoint_path
         arrays, meta = load_checkpoint(path)
-        if meta.get("config") != self.config.to_dict():
+        if meta.get("config") != s.config.to_dict():
             raise ValueError(f"checkpoint {path} belongs to another run (its config differs)")
-        self.state = unflatten_state(self.state, arrays, str(path))
-        self.buffer.load_state_dict(arrays, meta["buffer"])
-        self.rng.bit_generator.state = meta["host_rng"]
-        self.step, self.episodes = int(meta["step"]), int(meta["episodes"])
-        self.wall_s = float(meta["wall_s"])
-        self.rows, self.last_train = list(meta["rows"]), dict(meta["last_train"])
-        self.folder.write_metrics(self.rows)  # drop rows written after the checkpoint
+        restored = unflatten_state(self.template, arrays, str(path))
+        self.state = jax.tree_util.tree_map(
+            lambda all_, one: all_.at[i].set(one), self.state, restored
+        )
+        s.buffer.load_state_dict(arrays, meta["buffer"])
+        s.rng.bit_generator.state = meta["host_rng"]
+        s.step, s.episodes = int(meta["step"]), int(meta["episodes"])
+        s.wall_s = float(meta["wall_s"])
+        s.rows, s.last_train = list(meta["rows"]), dict(meta["last_train"])
+        self.wall_s = max(self.wall_s, s.wall_s)
+        s.folder.write_metrics(s.rows)  # drop rows written after the checkpoint
+
+    def _wall(self) -> float:
+        return self.wall_s + (time.perf_counter() - self._session_start)
 
     # ------------------------------------------------------------ evaluation
-    def policy(self, obs: np.ndarray, prefs: np.ndarray) -> np.ndarray:
-        """Deterministic batched policy of the current state (for the evaluator)."""
-        return np.asarray(self.fns["act"](self.state, obs, prefs))
-
-    def evaluate(self, sps: float, seconds: float) -> dict[str, Any]:
-        """Evaluate now, store the raw front, append and write a metrics row."""
-        c = self.config
+    def evaluate(self, i: int) -> dict[str, Any]:
+        """Evaluate seed ``i`` now, store its raw front, append and write its metrics row."""
+        s, c = self.seeds[i], self.config
         if self.eval_env is None:
             self.eval_env = make_batched_env(c.env_id, c.eval_prefs * c.eval_episodes)
+        state = seed_slice(self.state, i)
         t0 = time.perf_counter()
         front = evaluate_front(
             self.eval_env,
-            self.policy,
+            lambda obs, prefs: np.asarray(self.act(state, obs, prefs)),
             self.eval_prefs,
             episodes=c.eval_episodes,
-            seed=c.seed,
+            seed=s.config.seed,
             gamma=c.agent.gamma,
         )
         eval_s = time.perf_counter() - t0
-        self.wall_s += eval_s
+        self._eval_s += eval_s
+        train_s = self._train_s()
+        seconds = train_s - s.interval_train_s
         row = {
-            "step": self.step,
+            "step": s.step,
             **front.metrics(),
-            "episodes": self.episodes,
-            "sps": round(sps, 3),
-            "wall_s": round(self.wall_s + seconds, 3),
+            "episodes": s.episodes,
+            "sps": round((s.step - s.interval_step) / seconds, 3) if seconds > 0 else 0.0,
+            "wall_s": round(self._wall(), 3),
             "eval_s": round(eval_s, 3),
-            **self.last_train,
+            **s.last_train,
         }
-        self.rows.append(row)
-        self.front = front
-        if self.folder is not None:
+        s.interval_step, s.interval_train_s = s.step, train_s
+        s.rows.append(row)
+        s.front = front
+        if s.folder is not None:
             from momba.plotting import plot_front
 
-            self.folder.write_front(self.step, front.to_arrays())
-            self.folder.write_metrics(self.rows)
+            s.folder.write_front(s.step, front.to_arrays())
+            s.folder.write_metrics(s.rows)
             plot_front(
                 front.returns,
                 front.preferences,
-                self.folder.path / "front.png",
-                title=f"{c.env_id}  step {self.step}  HV {row['hv']:.4g}",
+                s.folder.path / "front.png",
+                title=f"{c.env_id}  seed {s.config.seed}  step {s.step}  HV {row['hv']:.4g}",
             )
         return row
 
+    def _train_s(self) -> float:
+        """Seconds of this session spent outside evaluations."""
+        return time.perf_counter() - self._session_start - self._eval_s
+
     # ------------------------------------------------------------------ loop
-    def run(self) -> TrainResult:
-        """Train until ``config.steps`` (from wherever a restored checkpoint left off)."""
+    def _start_episodes(self, indices: list[int]) -> None:
+        """Episode boundary of the seeds ``indices``: checkpoint if due, then reset."""
+        c, d = self.config, self.agent.reward_dim
+        reset_seeds = []
+        for i in indices:
+            s = self.seeds[i]
+            if s.step >= s.next_checkpoint:
+                self.save(i)
+                s.next_checkpoint = (s.step // c.checkpoint_every + 1) * c.checkpoint_every
+            reset_seeds.append(int(s.rng.integers(2**31)))
+        obs = self.env.reset(reset_seeds, indices)
+        for i in indices:
+            s = self.seeds[i]
+            s.obs = obs[i]
+            s.pref = s.rng.dirichlet(np.ones(d))  # ω ~ Dir(1_d), whole episode
+            s.episodes += 1
+            s.episode_over = False
+
+    def run(self) -> list[TrainResult]:
+        """Train every seed to ``config.steps`` (from wherever its checkpoint left off)."""
         c, a = self.config, self.config.agent
+        n, d = self.num_seeds, self.agent.reward_dim
         explore, observe, train_step = (
             self.fns["explore"],
             self.fns["observe_reward"],
             self.fns["train_step"],
         )
-        d = self.agent.reward_dim
+        self._session_start, self._eval_s = time.perf_counter(), 0.0
+        for s in self.seeds:
+            s.interval_step, s.interval_train_s = s.step, 0.0
+            # checkpoints: at the first episode end after each multiple of checkpoint_every
+            s.next_checkpoint = (s.step // c.checkpoint_every + 1) * c.checkpoint_every
+            s.episode_over = True
+        desc = c.env_id if n == 1 else f"{c.env_id} x{n} seeds"
         bar = tqdm(
-            total=c.steps,
-            initial=self.step,
+            total=n * c.steps,
+            initial=sum(s.step for s in self.seeds),
             disable=not self.progress,
             unit="step",
-            desc=c.env_id,
+            desc=desc,
             dynamic_ncols=True,
         )
-        next_ckpt = (self.step // c.checkpoint_every + 1) * c.checkpoint_every
-        interval_start, interval_steps = time.perf_counter(), 0
-        metrics = None
+        steps = np.array([s.step for s in self.seeds])
+        obs = np.zeros((n, self.agent.obs_dim))
+        prefs = np.zeros((n, d))
         try:
             with _sigterm_as_interrupt():
-                if c.eval_at_start and self.step == 0 and not self.rows:
-                    self.evaluate(0.0, 0.0)  # the untrained policy: the curve's first point
-                    interval_start = time.perf_counter()
-                while self.step < c.steps:
-                    # ---- episode boundary: the only place a checkpoint is consistent
-                    if self.step >= next_ckpt:
-                        self.save()
-                        next_ckpt += c.checkpoint_every
-                    obs, _ = self.env.reset(seed=int(self.rng.integers(2**31)))
-                    pref = self.rng.dirichlet(np.ones(d))  # ω ~ Dir(1_d), whole episode
-                    self.episodes += 1
-                    done = False
-                    while not done and self.step < c.steps:
+                for i, s in enumerate(self.seeds):
+                    if c.eval_at_start and s.step == 0 and not s.rows:
+                        self.evaluate(i)  # the untrained policy: the curve's first point
+                while (steps < c.steps).any():
+                    # lockstep: only the seeds at the lowest unfinished step move this tick
+                    low = steps[steps < c.steps].min()
+                    active = steps == low
+                    starting = [i for i in np.flatnonzero(active) if self.seeds[i].episode_over]
+                    if starting:
+                        self._start_episodes(starting)
+                    for i in np.flatnonzero(active):
+                        s = self.seeds[i]
                         if a.preference_sampling == "step":
-                            pref = self.rng.dirichlet(np.ones(d))
-                        random = self.step < c.learning_starts
-                        self.state, action = explore(self.state, obs, pref, random=random)
-                        action = np.asarray(action)
-                        next_obs, reward, terminated, truncated, _ = self.env.step(action)
-                        self.buffer.add(obs, action, reward, next_obs, terminated, pref)
-                        done = bool(terminated or truncated)
-                        self.state = observe(self.state, np.asarray(reward, np.float32), done)
-                        self.step += 1
-                        interval_steps += 1
-                        if self.step >= c.learning_starts:
-                            batch = self.buffer.sample(a.utd, a.batch_size)
-                            self.state, metrics = train_step(self.state, batch)
-                        obs = next_obs
-                        bar.update(1)
-                        if self.step % c.eval_every == 0 or self.step == c.steps:
+                            s.pref = s.rng.dirichlet(np.ones(d))
+                        obs[i], prefs[i] = s.obs, s.pref
+                    random = steps < c.learning_starts
+                    self.state, actions = explore(self.state, obs, prefs, random, active)
+                    actions = np.asarray(actions)
+                    next_obs, rewards, terminated, truncated = self.env.step(actions, active)
+                    done = terminated | truncated
+                    for i in np.flatnonzero(active):
+                        s = self.seeds[i]
+                        s.buffer.add(
+                            obs[i], actions[i], rewards[i], next_obs[i], terminated[i], prefs[i]
+                        )
+                    self.state = observe(self.state, rewards, done, active)
+                    steps[active] += 1
+                    learn = active & (steps >= c.learning_starts)
+                    metrics = None
+                    if learn.any():
+                        batches = [
+                            s.buffer.sample(a.utd, a.batch_size) if learn[i] else None
+                            for i, s in enumerate(self.seeds)
+                        ]
+                        like = next(b for b in batches if b is not None)
+                        batches = [
+                            jax.tree_util.tree_map(np.zeros_like, like) if b is None else b
+                            for b in batches
+                        ]
+                        stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *batches)
+                        self.state, metrics = train_step(
+                            self.state, stacked, None if learn.all() else learn
+                        )
+                    bar.update(int(active.sum()))
+                    for i in np.flatnonzero(active):
+                        s = self.seeds[i]
+                        s.step = int(steps[i])
+                        s.obs = next_obs[i]
+                        s.episode_over = bool(done[i])
+                        if s.step % c.eval_every == 0 or s.step == c.steps:
                             jax.block_until_ready(self.state)
-                            seconds = time.perf_counter() - interval_start
-                            if metrics is not None:
-                                self.last_train = {k: float(metrics[k]) for k in _TRAIN_METRICS}
-                            row = self.evaluate(interval_steps / max(seconds, 1e-9), seconds)
-                            self.wall_s += seconds
+                            if metrics is not None and learn[i]:
+                                s.last_train = {k: float(metrics[k][i]) for k in _TRAIN_METRICS}
+                            row = self.evaluate(i)
                             bar.set_postfix(hv=f"{row['hv']:.4g}", eum=f"{row['eum']:.4g}")
-                            interval_start, interval_steps = time.perf_counter(), 0
-            self.save()
+            for i in range(n):
+                self.save(i)
         finally:
             bar.close()
+            self.wall_s = self._wall()
             if self.eval_env is not None:
                 self.eval_env.close()
                 self.eval_env = None
-        return TrainResult(
-            self.config,
-            self.rows,
-            self.front,
-            self.agent.num_params(self.state),
-            self.folder.path if self.folder else None,
-        )
+        num_params = self.agent.num_params(self.template)
+        return [
+            TrainResult(s.config, s.rows, s.front, num_params, s.folder.path if s.folder else None)
+            for s in self.seeds
+        ]
 
 
 def train(config: Config, out: str | Path | None = None, *, progress: bool = True) -> TrainResult:
@@ -307,25 +433,69 @@ def train(config: Config, out: str | Path | None = None, *, progress: bool = Tru
     Returns:
         A :class:`TrainResult`.
     """
+    return train_seeds(config, [config.seed], None if out is None else [out], progress=progress)[0]
+
+
+def seed_folders(root: str | Path, seeds: list[int]) -> list[Path]:
+    """The run folders of a multi-seed run: ``root/seed_<k>`` for each seed ``k``."""
+    return [Path(root) / f"seed_{seed}" for seed in seeds]
+
+
+def train_seeds(
+    config: Config,
+    seeds: list[int],
+    outs: list[str | Path] | None = None,
+    *,
+    progress: bool = True,
+) -> list[TrainResult]:
+    """Train ``len(seeds)`` independent seeds of ``config`` together in one process.
+
+    The seeds share one ``vmap``-ed update and one batched environment (see
+    :class:`Trainer`); each gets its own run folder, identical in format to a
+    single-seed run (``momba train --resume`` continues any of them alone).
+
+    Args:
+        config: the run; its ``seed`` field is replaced by each of ``seeds``.
+        seeds: distinct seeds.
+        outs: one new or empty run folder per seed (e.g. :func:`seed_folders`), or
+            ``None`` to keep results in memory.
+        progress: show a progress bar.
+
+    Returns:
+        One :class:`TrainResult` per seed, in the order of ``seeds``.
+    """
     from momba import __version__
 
-    trainer = Trainer(config, out, progress)
-    if trainer.folder is not None:
-        trainer.folder.create(config.to_dict(), __version__)
+    configs = [dataclasses.replace(config, seed=int(seed)) for seed in seeds]
+    outs = [None] * len(configs) if outs is None else list(outs)
+    trainer = Trainer(configs, outs, progress)
+    for s in trainer.seeds:
+        if s.folder is not None:
+            s.folder.create(s.config.to_dict(), __version__)
     return trainer.run()
 
 
 def resume(run_dir: str | Path, *, progress: bool = True) -> TrainResult:
     """Continue the run in ``run_dir`` from its checkpoint to its configured step count."""
-    folder = RunFolder(run_dir)
-    config = from_dict(folder.read_config())
-    trainer = Trainer(config, run_dir, progress)
-    if folder.checkpoint_path.exists():
-        trainer.restore()
-    else:  # interrupted before the first checkpoint: start over in the same folder
-        for path in folder.fronts_dir.glob("step_*.npz"):
-            path.unlink()
-        folder.write_metrics([])
+    return resume_seeds([run_dir], progress=progress)[0]
+
+
+def resume_seeds(run_dirs: list[str | Path], *, progress: bool = True) -> list[TrainResult]:
+    """Continue several run folders of one config (different seeds) together.
+
+    Each folder restarts from its own checkpoint (from scratch when it was
+    interrupted before its first one); seeds that are behind catch up first.
+    """
+    folders = [RunFolder(d) for d in run_dirs]
+    configs = [from_dict(f.read_config()) for f in folders]
+    trainer = Trainer(configs, [f.path for f in folders], progress)
+    for i, folder in enumerate(folders):
+        if folder.checkpoint_path.exists():
+            trainer.restore(i)
+        else:  # interrupted before the first checkpoint: start over in the same folder
+            for path in folder.fronts_dir.glob("step_*.npz"):
+                path.unlink()
+            folder.write_metrics([])
     return trainer.run()
 
 

@@ -7,7 +7,6 @@ steps on momba/Hopper-v4 with a tiny evaluation (4 preferences or policies x 1 e
 
 from __future__ import annotations
 
-import importlib.util
 import inspect
 import json
 import sys
@@ -19,7 +18,13 @@ from momba.baselines import BASELINE_ALGOS, require_extra, resume_baseline, trai
 from momba.config import Config, from_dict
 from momba.training.run_folder import METRIC_COLUMNS, RunFolder
 
-HAVE_EXTRA = all(importlib.util.find_spec(m) is not None for m in ("torch", "morl_baselines"))
+try:
+    import morl_baselines  # noqa: F401
+    import torch  # noqa: F401
+
+    HAVE_EXTRA = True
+except ImportError:
+    HAVE_EXTRA = False
 needs_extra = pytest.mark.skipif(
     not HAVE_EXTRA, reason='needs the baselines extra: pip install "momba[baselines]"'
 )

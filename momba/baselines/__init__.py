@@ -82,9 +82,9 @@ def train_baseline(
     ``eval_prefs``, ``eval_episodes``, ``eval_at_start``, ``algo`` and ``label`` (a label left at
     ``"momba"`` becomes the algo's name, so reports never mix a baseline with Momba). Its
     hyperparameters are morl-baselines' published defaults (see each module's ``DEFAULTS``),
-    recorded in ``config.json`` under ``"baseline"``; momba's ``agent.*``, ``buffer_size``,
-    ``learning_starts`` and ``checkpoint_every`` do not apply (a note is printed when they were
-    changed).
+    recorded in ``config.json`` under ``"baseline"``; momba's ``agent.*``, ``buffer_size`` and
+    ``learning_starts`` do not apply (a note is printed when they were changed), nor does
+    ``checkpoint_every`` (baseline runs keep no checkpoint).
 
     Args:
         config: the run; ``config.algo`` in :data:`BASELINE_ALGOS`.

@@ -26,7 +26,7 @@ from momba.training.run_folder import RunFolder
 LOG_NAME = "baseline.log"
 
 # Config fields a baseline ignores (morl-baselines' own defaults apply instead).
-_IGNORED = ("agent", "buffer_size", "learning_starts", "checkpoint_every")
+_IGNORED = ("agent", "buffer_size", "learning_starts")
 
 
 def split_options(

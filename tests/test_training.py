@@ -178,3 +178,15 @@ def test_trains_on_an_mo_gymnasium_env(tiny):
     assert [r["step"] for r in result.rows] == [0, 200]
     assert result.front.returns.shape == (4, 3)  # mo-hopper-v5: forward, jump, energy
     assert np.isfinite(result.rows[-1]["critic_loss"])
+
+
+def test_resume_refuses_a_baseline_run_and_leaves_it_untouched(tmp_path):
+    from momba.config import Config
+
+    folder = RunFolder(tmp_path / "capql")
+    folder.create(Config(algo="capql-mb", label="capql-mb").to_dict(), "0")
+    folder.write_metrics([{"step": 5, "hv": 1.0}])
+    before = folder.metrics_path.read_bytes()
+    with pytest.raises(ValueError, match="'capql-mb' baseline run, which keeps no checkpoint"):
+        resume(folder.path, progress=False)
+    assert folder.metrics_path.read_bytes() == before

@@ -488,6 +488,11 @@ def resume_seeds(run_dirs: list[str | Path], *, progress: bool = True) -> list[T
     """
     folders = [RunFolder(d) for d in run_dirs]
     configs = [from_dict(f.read_config()) for f in folders]
+    for folder, config in zip(folders, configs, strict=True):
+        if config.algo != "momba":  # baselines keep no checkpoint: never overwrite them
+            from momba.baselines import resume_baseline
+
+            resume_baseline(folder.path)
     trainer = Trainer(configs, [f.path for f in folders], progress)
     for i, folder in enumerate(folders):
         if folder.checkpoint_path.exists():

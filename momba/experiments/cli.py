@@ -1,0 +1,138 @@
+"""``momba sweep SWEEP.yaml``: the command-line front of :func:`momba.experiments.run_sweep`.
+
+:func:`add_parser` adds the ``sweep`` subcommand to ``momba``'s subparsers and
+:func:`run` executes it. The exit status is 0 when every trial finished, 1 when
+a trial failed (a summary lists each with its one-line error), 2 for a bad
+sweep file or option, 130 on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``sweep`` to the ``momba`` command's subparsers (its handler is :func:`run`)."""
+    p = subparsers.add_parser(
+        "sweep",
+        help="run a sweep file (envs x variants x seeds) on Ray, resumably",
+        description="Expand a sweep file into trials and run them as Ray tasks. Finished "
+        "trials are skipped and interrupted ones resumed from their checkpoints, so running "
+        "the same command again continues a sweep. The paper's sweeps are in sweeps/.",
+    )
+    p.add_argument("sweep_file", type=Path, metavar="SWEEP.yaml", help="the sweep file")
+    p.add_argument(
+        "--root",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="results root (default runs/<name>, or runs/<name>-<scale> with --scale)",
+    )
+    p.add_argument(
+        "--scale",
+        default=None,
+        metavar="NAME",
+        help="a smaller setting of the file, e.g. cpu (default: the full sweep)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="join this Ray cluster (e.g. auto or HOST:6379; default: a local Ray instance)",
+    )
+    p.add_argument(
+        "--max-concurrent",
+        type=int,
+        default=None,
+        metavar="N",
+        help="at most N trials at once (default: as many as the Ray resources allow)",
+    )
+    p.add_argument(
+        "--dry-run", action="store_true", help="print the trials and their state; run nothing"
+    )
+    p.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        help="do not share a JAX compilation cache under ROOT/.jax_cache",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=run)
+
+
+def _describe(trial) -> str:
+    from momba.experiments.sweep import trial_state
+
+    try:
+        state = trial_state(trial)
+    except ValueError as e:
+        return f"error: {e}"
+    if state.state == "started":
+        return f"started (checkpoint at step {state.step})"
+    return state.state
+
+
+def dry_run(sweep) -> str:
+    """The text of ``momba sweep --dry-run``: every trial with its state on disk."""
+    from collections import Counter
+
+    lines = [
+        f"sweep {sweep.name}"
+        + (f" (scale {sweep.scale})" if sweep.scale else "")
+        + (f": {sweep.description}" if sweep.description else ""),
+        f"root {sweep.root}",
+        f"{len(sweep.trials)} trials, {sweep.resources['num_cpus']:g} CPU and "
+        f"{sweep.resources['num_gpus']:g} GPU each, {sweep.retries} retries on worker death",
+    ]
+    width = max(len(t.id) for t in sweep.trials)
+    states = []
+    for t in sweep.trials:
+        state = _describe(t)
+        states.append(state.split(" ")[0].rstrip(":"))
+        lines.append(f"  {t.id:<{width}}  {t.config.steps:>9,} steps  {state}")
+    lines.append(", ".join(f"{n} {s}" for s, n in sorted(Counter(states).items())))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``momba sweep`` with parsed arguments; returns the exit status."""
+    from momba.experiments.spec import load_sweep
+    from momba.experiments.sweep import execute
+
+    try:
+        sweep = load_sweep(args.sweep_file, scale=args.scale, root=args.root)
+        if args.dry_run:
+            print(dry_run(sweep))
+            return 0
+        result = execute(
+            sweep,
+            address=args.address,
+            max_concurrent=args.max_concurrent,
+            progress=not args.no_progress,
+            compile_cache=not args.no_compile_cache,
+        )
+    except KeyboardInterrupt:
+        print(
+            "momba sweep: interrupted; finished trials and the running trials' last checkpoints "
+            "are kept (run the same command again to continue)",
+            file=sys.stderr,
+        )
+        return 130
+    except ValueError as e:
+        print(f"momba sweep: error: {e}", file=sys.stderr)
+        return 2
+    counts = result.counts()
+    summary = ", ".join(
+        f"{counts[k]} {k}" for k in ("trained", "resumed", "restarted", "skipped") if k in counts
+    )
+    print(
+        f"sweep {sweep.name}: {counts.get('finished', 0)}/{len(result.outcomes)} trials "
+        f"finished ({summary or 'none run'}); status in {sweep.root / 'sweep.json'}"
+    )
+    if result.failed:
+        print(f"{len(result.failed)} trials failed:", file=sys.stderr)
+        for o in result.failed:
+            print(f"  {o.trial.id}: {o.error}", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,422 @@
+"""``momba sweep``: sweep files, and trials run on a local Ray, resumed and retried.
+
+One Ray session serves the module. The tiny sweep (2 envs x 2 seeds x 2 presets,
+400 steps, tiny networks) runs once (``finished``); the other tests copy its
+results root and break parts of it.
+"""
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+import yaml
+
+from momba.config import CRITIC_SIZE_GRID
+from momba.experiments import add_parser, expand, load_sweep, run_sweep
+from momba.experiments.spec import parse_seeds
+from momba.experiments.sweep import read_checkpoint_meta
+
+REPO = Path(__file__).resolve().parents[1]
+SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
+
+#: Tiny networks as in conftest.tiny_config. The two envs have the same dimensions and
+#: action bounds, so all trials of a preset share compiled programs (the sweep's JAX
+#: cache): the sweep compiles twice, not four times. Walker2d's episodes end early, so
+#: its runs checkpoint mid-run (HalfCheetah's 500-step episodes end only at step 400).
+TINY = {
+    "name": "tiny",
+    "envs": ["momba/Walker2d-v4", "momba/HalfCheetah-v4"],
+    "seeds": 2,
+    "steps": 400,
+    "variants": ["momba", "capql"],
+    "set": {
+        "agent.actor": {"width": 16, "blocks": 1},
+        "agent.critic": {"width": 32, "blocks": 1},
+        "agent.num_atoms": 21,
+        "agent.batch_size": 32,
+        "buffer_size": 10_000,
+        "learning_starts": 100,
+        "eval_every": 200,
+        "eval_prefs": 4,
+        "eval_episodes": 1,
+        "checkpoint_every": 100,
+    },
+    "retries": 2,
+}
+#: metrics.csv columns that measure time and so differ between two identical runs.
+TIMING = ("sps", "wall_s", "eval_s")
+
+
+def write_yaml(path: Path, data: dict) -> Path:
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def snapshot(folder: Path) -> dict[str, tuple[int, str]]:
+    """(mtime, sha256) of every file under ``folder``."""
+    return {
+        str(p.relative_to(folder)): (
+            p.stat().st_mtime_ns,
+            hashlib.sha256(p.read_bytes()).hexdigest(),
+        )
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+def results(folder: Path) -> tuple[list[dict], dict[str, np.ndarray]]:
+    """What must not depend on interruptions: metrics (less timings) and checkpoint arrays."""
+    lines = (folder / "metrics.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    rows = [
+        {k: v for k, v in zip(header, line.split(","), strict=True) if k not in TIMING}
+        for line in lines[1:]
+    ]
+    with np.load(folder / "checkpoint.npz") as data:
+        arrays = {k: data[k] for k in data.files if k != "meta"}
+    return rows, arrays
+
+
+def assert_same_run(a: Path, b: Path) -> None:
+    rows_a, arrays_a = results(a)
+    rows_b, arrays_b = results(b)
+    assert rows_a == rows_b
+    assert arrays_a.keys() == arrays_b.keys()
+    for key in arrays_a:
+        np.testing.assert_array_equal(arrays_a[key], arrays_b[key], err_msg=key)
+
+
+def cli(*argv: str) -> int:
+    parser = argparse.ArgumentParser(prog="momba")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(list(argv))
+    return args.handler(args)
+
+
+# ---------------------------------------------------------------- sweep files
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=[p.stem for p in SWEEPS])
+def test_shipped_sweeps_expand(path):
+    full, cpu = load_sweep(path), load_sweep(path, scale="cpu")
+    assert full.name == path.stem
+    assert {t.config.env_id for t in full.trials} == {
+        "momba/Ant-v4",
+        "momba/HalfCheetah-v4",
+        "momba/Hopper-v4",
+        "momba/Hopper-v3",
+        "momba/Swimmer-v4",
+        "momba/Walker2d-v4",
+        "momba/Humanoid-v4",
+    }
+    assert {t.config.seed for t in full.trials} == set(range(10))
+    assert {t.config.steps for t in full.trials} == {1_000_000}
+    assert {(t.config.eval_prefs, t.config.eval_episodes) for t in full.trials} == {(100, 5)}
+    labels = list(dict.fromkeys(t.config.label for t in full.trials))
+    assert len(full.trials) == 7 * 10 * len(labels)
+    assert list(dict.fromkeys(t.config.label for t in cpu.trials)) == labels
+    assert len(cpu.trials) < len(full.trials) and max(t.config.steps for t in cpu.trials) <= 2000
+    assert cpu.root == Path("runs") / f"{path.stem}-cpu" and full.root == Path("runs") / path.stem
+    expected = {
+        "main": ["momba", "capql"],
+        "norm_ablation": [
+            "momba",
+            *("no-fn", "no-on", "no-wn", "no-fn-on", "no-fn-wn", "no-on-wn", "no-norm"),
+        ],
+        "critic_size": [row[3] for row in CRITIC_SIZE_GRID],
+        "utd": ["momba", "utd-2", "utd-4", "utd-8"],
+        "vector_critic": [
+            *("momba", "momba-vector", "simba-mse", "simba-mse-vector"),
+            *("mlp-ce", "mlp-ce-vector", "mlp-mse", "mlp-mse-vector"),
+        ],
+    }[path.stem]
+    assert sorted(labels) == sorted(expected)
+    for trial in full.trials[:20]:
+        trial.config.validate()
+
+
+def test_expand_orders_overrides_and_folders(tmp_path):
+    data = {
+        **TINY,
+        "seeds": "3-4",
+        "variants": [
+            "momba",
+            {"preset": "momba", "label": "fast", "set": {"agent.utd": 2}, "steps": 200},
+        ],
+        "scales": {"cpu": {"envs": ["momba/Hopper-v4"], "seeds": 1, "set": {"eval_prefs": 2}}},
+    }
+    sweep = expand(data, path=tmp_path / "s.yaml", root=tmp_path / "r")
+    assert [t.id for t in sweep.trials[:2]] == [
+        "momba/momba-Walker2d-v4/seed_3",
+        "fast/momba-Walker2d-v4/seed_3",
+    ]
+    assert [t.config.seed for t in sweep.trials] == [3] * 4 + [4] * 4
+    fast = sweep.trials[1].config
+    assert (fast.label, fast.agent.utd, fast.steps, fast.agent.critic.width) == ("fast", 2, 200, 32)
+    assert sweep.trials[0].folder == tmp_path / "r" / "momba/momba-Walker2d-v4/seed_3"
+    cpu = expand(data, path=tmp_path / "s.yaml", scale="cpu")
+    assert len(cpu.trials) == 2 and {t.config.eval_prefs for t in cpu.trials} == {2}
+    assert cpu.root == Path("runs/tiny-cpu")
+
+
+def test_parse_seeds():
+    assert parse_seeds(3) == [0, 1, 2]
+    assert parse_seeds("2-4") == [2, 3, 4]
+    assert parse_seeds([5, 1]) == [5, 1]
+    for bad in (0, "4-2", [1, 1], "x", True, []):
+        with pytest.raises(ValueError, match="seeds"):
+            parse_seeds(bad)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"sedes": 2}, "unknown key 'sedes' in sweep file s.yaml; allowed: name, description"),
+        ({"variants": ["mombaa"]}, "unknown preset 'mombaa'; allowed: momba, capql"),
+        ({"variants": [{"preset": "momba", "lr": 1}]}, "unknown key 'lr' in variants[0]"),
+        ({"variants": ["momba", "momba"]}, "variants share the label 'momba'"),
+        ({"set": {"seed": 1}}, "'seed' is set by the sweep itself; use seeds:"),
+        ({"set": {"critic.widht": 8}}, "unknown config key 'critic.widht'; allowed:"),
+        ({"set": {"agent.critic_loss": "huber"}}, "agent.critic_loss='huber' is invalid"),
+        ({"set": {"eval_prefs": 0}}, "variant momba: eval_prefs=0 is invalid"),
+        ({"envs": ["momba/Nope-v0"]}, "envs:"),
+        ({"steps": -5}, "steps=-5 is invalid; allowed: an integer > 0"),
+        ({"resources": {"gpus": 1}}, "unknown key 'gpus' in resources; allowed: num_cpus"),
+        ({"scales": {"cpu": {"step": 10}}}, "unknown key 'step' in scales.cpu; allowed: envs"),
+    ],
+)
+def test_spec_errors_are_one_line(tmp_path, change, message):
+    with pytest.raises(ValueError) as info:
+        expand({**TINY, **change}, path=tmp_path / "s.yaml")
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_unknown_scale_lists_the_scales(tmp_path):
+    path = write_yaml(tmp_path / "s.yaml", {**TINY, "scales": {"cpu": {"steps": 10}}})
+    with pytest.raises(ValueError, match=r"unknown scale 'gpu'; allowed: cpu$"):
+        load_sweep(path, scale="gpu")
+
+
+def test_dry_run_prints_trials_and_bad_files_exit_2(tmp_path, capsys):
+    path = write_yaml(tmp_path / "s.yaml", TINY)
+    assert cli("sweep", str(path), "--root", str(tmp_path / "r"), "--dry-run") == 0
+    out = capsys.readouterr().out
+    assert "8 trials" in out and "capql/momba-HalfCheetah-v4/seed_1" in out and "8 new" in out
+    assert not (tmp_path / "r").exists()
+    bad = write_yaml(tmp_path / "bad.yaml", {**TINY, "variants": ["nope"]})
+    assert cli("sweep", str(bad), "--dry-run") == 2
+    assert "momba sweep: error: variants[0]: unknown preset 'nope'" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ on Ray
+
+
+@pytest.fixture(scope="module")
+def ray_session():
+    import logging
+
+    import ray
+
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    with warnings.catch_warnings():  # Ray forks and execs at once: safe with JAX's threads
+        warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
+        ray.init(
+            num_cpus=2,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level=logging.WARNING,
+            object_store_memory=100 * 1024**2,
+        )
+    yield ray
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def finished(ray_session, tmp_path_factory):
+    """The tiny sweep, run to the end once: (sweep file, results root, result)."""
+    base = tmp_path_factory.mktemp("sweep")
+    path = write_yaml(base / "tiny.yaml", TINY)
+    t0 = time.perf_counter()
+    result = run_sweep(path, root=base / "root", progress=False)
+    print(f"tiny sweep: {time.perf_counter() - t0:.1f} s")
+    return path, base / "root", result
+
+
+def test_tiny_sweep_runs_every_trial(finished):
+    path, root, result = finished
+    assert result.ok and result.counts() == {"finished": 8, "trained": 8}
+    status = json.loads((root / "sweep.json").read_text())
+    assert status["counts"] == {"finished": 8}
+    ids = {t["id"] for t in status["trials"]}
+    assert ids == {
+        f"{label}/{env}/seed_{seed}"
+        for label in ("momba", "capql")
+        for env in ("momba-Walker2d-v4", "momba-HalfCheetah-v4")
+        for seed in (0, 1)
+    }
+    for o in result.outcomes:
+        folder = o.trial.folder
+        meta = read_checkpoint_meta(folder / "checkpoint.npz")
+        assert meta["finished"] and meta["step"] == 400 and o.final["step"] == 400
+        stored = json.loads((folder / "config.json").read_text())["config"]
+        assert stored == o.trial.config.to_dict()
+        assert sorted(p.name for p in (folder / "fronts").iterdir()) == [
+            "step_000000000.npz",
+            "step_000000200.npz",
+            "step_000000400.npz",
+        ]
+
+
+def test_rerun_recomputes_nothing(finished):
+    path, root, _ = finished
+    before = snapshot(root)
+    result = run_sweep(path, root=root, progress=False)
+    assert result.counts() == {"finished": 8, "skipped": 8}
+    after = snapshot(root)
+    after.pop("sweep.json"), before.pop("sweep.json")
+    assert after == before
+
+
+def _trial_process(trial_id: str) -> psutil.Process | None:
+    """The Ray worker running a trial (Ray titles it ``ray::<task name>``)."""
+    for proc in psutil.process_iter(["cmdline"]):
+        title = " ".join(proc.info["cmdline"] or []).strip()
+        if title == f"ray::momba-trial {trial_id}":
+            return proc
+    return None
+
+
+def _kill_mid_run(folder: Path, trial_id: str, timeout: float = 600.0) -> int:
+    """SIGKILL the worker of a trial once it has written a mid-run checkpoint."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if (folder / "checkpoint.npz").is_file():
+            meta = read_checkpoint_meta(folder / "checkpoint.npz")
+            assert not meta["finished"], "the trial finished before it could be killed"
+            proc = _trial_process(trial_id)
+            if proc is not None:
+                proc.kill()
+                return int(meta["step"])
+        time.sleep(0.01)
+    raise AssertionError(f"{trial_id} wrote no checkpoint in {timeout} s")
+
+
+def test_interrupted_sweep_resumes_retries_and_reports(finished, tmp_path, capsys):
+    """A killed worker is retried and resumes bit-identically; a broken trial is reported."""
+    path, done, _ = finished
+    root = tmp_path / "root"
+    shutil.copytree(done, root)
+    killed, fresh, broken = (
+        "momba/momba-Walker2d-v4/seed_1",
+        "capql/momba-HalfCheetah-v4/seed_1",
+        "capql/momba-Walker2d-v4/seed_0",
+    )
+    shutil.rmtree(root / killed)
+    shutil.rmtree(root / fresh)
+    record = json.loads((root / broken / "config.json").read_text())
+    record["config"]["eval_prefs"] = 5  # as if the sweep file had changed since it ran
+    (root / broken / "config.json").write_text(json.dumps(record))
+    untouched = {
+        o.trial.id: snapshot(root / o.trial.id)
+        for o in finished[2].outcomes
+        if o.trial.id not in (killed, fresh)
+    }
+
+    out: list = []
+    driver = threading.Thread(
+        target=lambda: out.append(run_sweep(path, root=root, progress=False)), daemon=True
+    )
+    driver.start()
+    killed_at = _kill_mid_run(root / killed, killed)
+    driver.join(timeout=600)
+    assert out, "the sweep did not finish"
+    result = out[0]
+
+    by_id = {o.trial.id: o for o in result.outcomes}
+    assert 0 < killed_at < 400
+    assert (by_id[killed].status, by_id[killed].action) == ("finished", "resumed")
+    assert (by_id[fresh].status, by_id[fresh].action) == ("finished", "trained")
+    assert by_id[broken].status == "failed"
+    assert by_id[broken].error.startswith(f"{root / broken} holds a run of another config")
+    assert "eval_prefs: 5 there, 4 here" in by_id[broken].error
+    assert "\n" not in by_id[broken].error
+    assert [o.action for o in result.outcomes].count("skipped") == 5
+    for tid in (killed, fresh):  # identical to the uninterrupted runs of the first sweep
+        assert_same_run(root / tid, done / tid)
+    for tid, files in untouched.items():
+        assert snapshot(root / tid) == files, tid
+    status = json.loads((root / "sweep.json").read_text())
+    assert status["counts"] == {"failed": 1, "finished": 7}
+    entry = next(t for t in status["trials"] if t["id"] == broken)
+    assert entry["status"] == "failed" and "another config" in entry["traceback"]
+
+    # The command line reports the failed trial and exits 1; nothing else runs again.
+    assert cli("sweep", str(path), "--root", str(root), "--no-progress") == 1
+    captured = capsys.readouterr()
+    assert "7/8 trials finished (7 skipped)" in captured.out
+    assert f"1 trials failed:\n  {broken}: {root / broken} holds a run" in captured.err
+
+
+def test_second_driver_on_one_root_is_refused(finished):
+    import fcntl
+
+    path, root, _ = finished
+    with open(root / ".sweep.lock", "a+") as f:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(ValueError, match="another momba sweep is running on"):
+            run_sweep(path, root=root, progress=False)
+
+
+@pytest.mark.slow
+def test_killed_driver_then_rerun(finished, tmp_path):
+    """SIGKILL the whole driver (and its local Ray) mid-sweep; the rerun finishes the rest."""
+    path, done, _ = finished
+    root = tmp_path / "root"
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    code = (
+        "import argparse, sys\n"
+        "from momba.experiments import add_parser\n"
+        "p = argparse.ArgumentParser(); add_parser(p.add_subparsers(required=True))\n"
+        "a = p.parse_args(sys.argv[1:]); sys.exit(a.handler(a))\n"
+    )
+    argv = [sys.executable, "-c", code, "sweep", str(path), "--root", str(root), "--no-progress"]
+    driver = subprocess.Popen(argv, env=env, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline:  # until one trial finished and another is mid-run
+            metas = [read_checkpoint_meta(p) for p in root.glob("*/*/*/checkpoint.npz")]
+            if any(m["finished"] for m in metas) and any(not m["finished"] for m in metas):
+                break
+            assert driver.poll() is None, "the sweep ended before it could be killed"
+            time.sleep(0.02)
+        else:
+            raise AssertionError("no trial finished in time")
+    finally:
+        os.killpg(driver.pid, signal.SIGKILL)
+        driver.wait()
+    finished_before = {
+        str(p.parent.relative_to(root)): snapshot(p.parent)
+        for p in root.glob("*/*/*/checkpoint.npz")
+        if read_checkpoint_meta(p)["finished"]
+    }
+    time.sleep(2)  # let the killed session's workers notice and exit
+    result = run_sweep(path, root=root, progress=False)
+    assert result.ok
+    actions = {o.trial.id: o.action for o in result.outcomes}
+    assert "resumed" in actions.values()
+    for tid, files in finished_before.items():
+        assert actions[tid] == "skipped" and snapshot(root / tid) == files
+    for o in result.outcomes:
+        assert_same_run(root / o.trial.id, done / o.trial.id)

@@ -1,4 +1,4 @@
-"""The ``momba`` command line: ``train``, ``evaluate``, ``presets``, ``params``.
+"""The ``momba`` command line: train, evaluate, sweep, report, presets, params.
 
 Bare ``momba train`` runs the embedded demo (:data:`DEMO`): a few thousand
 steps of the paper's agent on ``momba/Walker2d-v4`` that finish in a few minutes
@@ -451,16 +451,24 @@ def _cmd_params(args: argparse.Namespace) -> int:
     return 0
 
 
+def _version() -> str:
+    from momba import __version__
+
+    return __version__
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``momba`` command."""
     parser = argparse.ArgumentParser(prog="momba", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"momba {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     _train_parser(sub)
     _evaluate_parser(sub)
     sub.add_parser("presets", help="list the named configs")
     _params_parser(sub)
-    from momba import report
+    from momba import experiments, report
 
+    experiments.add_parser(sub)
     report.add_parser(sub)
     args = parser.parse_args(argv)
     commands = {
@@ -469,6 +477,7 @@ def main(argv: list[str] | None = None) -> int:
         "presets": _cmd_presets,
         "params": _cmd_params,
         "report": report.run,
+        "sweep": experiments.run,
     }
     try:
         return commands[args.command](args)

@@ -197,11 +197,10 @@ def _parse_set(value: Any, key: str) -> dict[str, Any]:
         return {}
     if not isinstance(value, Mapping):
         raise ValueError(f"{key} must be a mapping of config keys to values; got {value!r}")
-    for name in value:
-        field = str(name)
-        if field in _SWEEP_FIELDS:
+    for name in map(str, value):
+        if name in _SWEEP_FIELDS:
             raise ValueError(
-                f"{key}: {field!r} is set by the sweep itself; use {_SWEEP_FIELDS[field]} instead"
+                f"{key}: {name!r} is set by the sweep itself; use {_SWEEP_FIELDS[name]} instead"
             )
     return dict(value)
 
@@ -318,8 +317,9 @@ def expand(
         _check_keys(settings or {}, SCALE_KEYS, f"scales.{other}")
 
     scale_key = f"scales.{scale}."
-    envs = _parse_envs(chosen["envs"], scale_key + "envs") if "envs" in chosen else None
-    envs = envs or _parse_envs(data["envs"], "envs")
+    envs = _parse_envs(data["envs"], "envs")  # checked even when a scale replaces them
+    if "envs" in chosen:
+        envs = _parse_envs(chosen["envs"], scale_key + "envs")
     seeds = parse_seeds(chosen["seeds"], scale_key + "seeds") if "seeds" in chosen else None
     seeds = seeds or parse_seeds(data.get("seeds", 1))
     sweep_steps = _positive_int(data["steps"], "steps") if "steps" in data else None

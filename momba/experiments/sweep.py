@@ -79,8 +79,10 @@ class TrialOutcome:
         status: ``finished``, ``failed``, ``pending`` (not run: the sweep was
             interrupted) or ``queued`` (submitted, no result yet).
         action: how it got finished: ``skipped`` (already finished on disk),
-            ``trained`` (from step 0) or ``resumed`` (from a checkpoint); ``None``
-            before it finishes.
+            ``trained`` (a new folder, from step 0), ``resumed`` (a started folder,
+            from its checkpoint, or from step 0 if it had none yet) or ``restarted``
+            (a baseline, which keeps no checkpoint, run again); ``None`` before it
+            finishes.
         error: the one-line error of a failed trial.
         traceback: the full traceback of a failed trial, where there is one.
         seconds: wall time of the trial's task.
@@ -292,7 +294,8 @@ def run_trial(config: Config, folder: str | Path, cache_dir: str | None = None) 
         cache_dir: JAX compilation cache folder (see :func:`_use_compile_cache`), or ``None``.
 
     Returns:
-        ``{"action": "skipped" | "resumed" | "trained", "seconds": ..., "final": {...}}``.
+        ``{"action": "skipped" | "trained" | "resumed" | "restarted", "seconds": ...,
+        "final": {...}}``.
 
     Raises:
         ValueError: one line, when the folder cannot be used (see :func:`trial_state`)

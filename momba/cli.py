@@ -126,23 +126,13 @@ def _evaluate_parser(sub) -> None:
 
 
 def parse_seeds(text: str) -> list[int]:
-    """Seeds from ``"0-9"``, ``"0,3,5-7"`` or ``"4"``; a one-line error otherwise."""
-    seeds: list[int] = []
+    """``--seeds``: :func:`momba.config.parse_seeds` of a string, as an argparse type."""
+    from momba.config import parse_seeds as parse
+
     try:
-        for part in text.split(","):
-            low, sep, high = part.strip().partition("-")
-            lo = int(low)
-            hi = int(high) if sep else lo
-            if lo < 0 or hi < lo:
-                raise ValueError
-            seeds.extend(range(lo, hi + 1))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is invalid; allowed: seeds >= 0 like 0-9 or 0,3,5-7"
-        ) from None
-    if len(set(seeds)) != len(seeds):
-        raise argparse.ArgumentTypeError(f"{text!r} repeats a seed; allowed: distinct seeds")
-    return seeds
+        return parse(text, "--seeds")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def build_config(args: argparse.Namespace):

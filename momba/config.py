@@ -295,6 +295,47 @@ def _override(config: Any, key: str, value: Any, full_key: str) -> Any:
     return dataclasses.replace(config, **{head: new})
 
 
+def parse_seeds(value: Any, key: str = "seeds") -> list[int]:
+    """Distinct seeds ``>= 0`` from any of the forms the CLI and sweep files accept.
+
+    Args:
+        value: a count (``10`` -> seeds 0..9), a list (``[0, 3]``), or a string of
+            comma-separated seeds and inclusive ranges (``"0-9"``, ``"0,3,5-7"``,
+            ``"4"`` -> seed 4).
+        key: the name the error message gives the value.
+
+    Raises:
+        ValueError: one line naming the value and the allowed forms.
+    """
+    allowed = "allowed: a count (10), a list of seeds ([0, 3]) or ranges like '0-9' or '0,3,5-7'"
+    bad = ValueError(f"{key}={value!r} is invalid; {allowed}")
+    if isinstance(value, bool):
+        raise bad
+    if isinstance(value, int):
+        if value <= 0:
+            raise bad
+        seeds = list(range(value))
+    elif isinstance(value, str):
+        seeds = []
+        for part in value.split(","):
+            low, sep, high = part.strip().partition("-")
+            if not low.strip().isdigit() or (sep and not high.strip().isdigit()):
+                raise bad
+            first, last = int(low), int(high) if sep else int(low)
+            if last < first:
+                raise bad
+            seeds.extend(range(first, last + 1))
+    elif isinstance(value, list) and value:
+        if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value):
+            raise bad
+        seeds = list(value)
+    else:
+        raise bad
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"{key}={value!r} repeats a seed; allowed: distinct seeds")
+    return seeds
+
+
 def from_dict(data: dict[str, Any]) -> Config:
     """Build a :class:`Config` from :meth:`Config.to_dict` output (unknown keys are errors)."""
     config = Config()

@@ -1,10 +1,13 @@
 """Many seeds in one process: a vmap-ed update over stacked agent states."""
 
+import argparse
+
 import numpy as np
 import pytest
 from conftest import tiny_config
 
 from momba.cli import main, parse_seeds
+from momba.config import parse_seeds as config_seeds
 from momba.training import loop
 from momba.training.checkpoint import load_checkpoint
 from momba.training.loop import Trainer, resume_seeds, seed_folders, train, train_seeds
@@ -107,13 +110,18 @@ def test_seeds_must_share_the_config(tiny):
         Trainer([tiny(seed=1), tiny(seed=1)], [None, None], progress=False)
 
 
-def test_parse_seeds():
-    assert parse_seeds("0-3") == [0, 1, 2, 3]
-    assert parse_seeds("0,3,5-7") == [0, 3, 5, 6, 7]
-    assert parse_seeds("4") == [4]
-    for bad in ("3-1", "a", "-2", "1,1"):
-        with pytest.raises(Exception, match="allowed"):
-            parse_seeds(bad)
+def test_parse_seeds_one_parser_for_cli_and_sweep_files():
+    assert config_seeds(3) == [0, 1, 2]  # a count (sweep files)
+    assert config_seeds([5, 1]) == [5, 1]
+    assert config_seeds("2-4") == [2, 3, 4]
+    assert config_seeds("0,3,5-7") == [0, 3, 5, 6, 7]
+    assert config_seeds("4") == [4]  # a string names seeds, never a count
+    for bad in (0, "4-2", [1, 1], "x", "-2", "1,1", True, []):
+        with pytest.raises(ValueError, match="seeds"):
+            config_seeds(bad)
+    assert parse_seeds("0-3") == [0, 1, 2, 3]  # the CLI's argparse type
+    with pytest.raises(argparse.ArgumentTypeError, match="--seeds='3-1' is invalid; allowed"):
+        parse_seeds("3-1")
 
 
 def test_cli_seeds_writes_one_folder_per_seed_and_resumes_them(tmp_path, capsys):

@@ -25,8 +25,7 @@ import yaml
 
 from momba.config import CRITIC_SIZE_GRID
 from momba.experiments import add_parser, expand, load_sweep, run_sweep
-from momba.experiments.spec import parse_seeds
-from momba.experiments.sweep import read_checkpoint_meta
+from momba.training.checkpoint import read_checkpoint_meta
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
@@ -169,15 +168,6 @@ def test_expand_orders_overrides_and_folders(tmp_path):
     cpu = expand(data, path=tmp_path / "s.yaml", scale="cpu")
     assert len(cpu.trials) == 2 and {t.config.eval_prefs for t in cpu.trials} == {2}
     assert cpu.root == Path("runs/tiny-cpu")
-
-
-def test_parse_seeds():
-    assert parse_seeds(3) == [0, 1, 2]
-    assert parse_seeds("2-4") == [2, 3, 4]
-    assert parse_seeds([5, 1]) == [5, 1]
-    for bad in (0, "4-2", [1, 1], "x", True, []):
-        with pytest.raises(ValueError, match="seeds"):
-            parse_seeds(bad)
 
 
 @pytest.mark.parametrize(

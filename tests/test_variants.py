@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from momba import cli
-from momba.agent import Agent, AgentState, Batch
+from momba.agent import Agent, AgentState, Batch, seed_slice
 from momba.agent.normalisers import ObsNormState, RewardScaleState
 from momba.config import (
     CRITIC_SIZE_GRID,
@@ -146,14 +146,28 @@ def _fast_compiled(agent: Agent) -> dict[str, Any]:
     }
 
 
+@dataclasses.dataclass(frozen=True)
+class Trained:
+    """What a finished one-seed :class:`Trainer` run leaves: its seed's state and records."""
+
+    agent: Any
+    state: Any
+    rows: list
+    last_train: dict
+    front: Any
+    buffer: Any
+
+
 @functools.cache
-def trained(name: str) -> Trainer:
+def trained(name: str) -> Trained:
     """A finished 300-step run of preset ``name`` (tiny networks, in memory)."""
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(loop, "compiled", _fast_compiled)
+        patch.setattr(loop, "compiled", _fast_compiled)  # its fast-compiled `act` evaluates
         trainer = Trainer(tiny(name, **RUN), progress=False)
         trainer.run()
-    return trainer
+    seed = trainer.seeds[0]
+    state = seed_slice(trainer.state, 0)
+    return Trained(trainer.agent, state, seed.rows, seed.last_train, seed.front, seed.buffer)
 
 
 @functools.cache
@@ -340,7 +354,7 @@ def test_every_preset_builds_updates_and_evaluates(name):
     assert (s.front.episode_lengths >= 1).all()
 
 
-def _run(name: str) -> Trainer:
+def _run(name: str) -> Trained:
     trainer = trained(name)
     assert trainer.rows[-1]["step"] == 300 and np.isfinite(trainer.rows[-1]["hv"])
     assert np.isfinite(trainer.rows[-1]["critic_loss"])

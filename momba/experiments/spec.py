@@ -41,7 +41,7 @@ from typing import Any
 
 import yaml
 
-from momba.config import ALGOS, Config, override, preset
+from momba.config import ALGOS, Config, override, parse_seeds, preset
 
 #: Keys of a sweep file.
 SWEEP_KEYS = (
@@ -145,32 +145,6 @@ def _positive_int(value: Any, key: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
         raise ValueError(f"{key}={value!r} is invalid; allowed: an integer > 0")
     return value
-
-
-def parse_seeds(value: Any, key: str = "seeds") -> list[int]:
-    """Seeds from a count (``10`` -> 0..9), a list (``[0, 3]``) or a range (``"0-9"``)."""
-    allowed = "allowed: a count (10), a list of seeds ([0, 3]) or an inclusive range ('0-9')"
-    seeds: list[int]
-    if isinstance(value, bool):
-        raise ValueError(f"{key}={value!r} is invalid; {allowed}")
-    if isinstance(value, int):
-        if value <= 0:
-            raise ValueError(f"{key}={value!r} is invalid; {allowed}")
-        seeds = list(range(value))
-    elif isinstance(value, str) and (m := re.fullmatch(r"\s*(\d+)\s*-\s*(\d+)\s*", value)):
-        first, last = int(m.group(1)), int(m.group(2))
-        if first > last:
-            raise ValueError(f"{key}={value!r} is invalid; {allowed}")
-        seeds = list(range(first, last + 1))
-    elif isinstance(value, list) and value:
-        if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value):
-            raise ValueError(f"{key}={value!r} is invalid; {allowed}")
-        seeds = list(value)
-    else:
-        raise ValueError(f"{key}={value!r} is invalid; {allowed}")
-    if len(set(seeds)) != len(seeds):
-        raise ValueError(f"{key}={value!r} repeats a seed; allowed: distinct seeds")
-    return seeds
 
 
 def _parse_envs(value: Any, key: str) -> list[str]:

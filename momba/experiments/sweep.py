@@ -38,8 +38,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
-
 from momba.config import Config, from_dict
 from momba.experiments.spec import Sweep, Trial, load_sweep
 
@@ -151,30 +149,6 @@ class SweepResult:
 # ---------------------------------------------------------------------------
 
 
-def read_checkpoint_meta(path: Path) -> dict[str, Any]:
-    """The ``meta`` record of a checkpoint, without reading its (large) arrays.
-
-    Raises:
-        ValueError: one line, for an unreadable checkpoint or another format version.
-    """
-    from momba.training.checkpoint import FORMAT_VERSION
-
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(data["meta"].tobytes().decode())
-    except Exception as e:  # any unreadable file is the same one-line error
-        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise ValueError(
-            f"checkpoint {path} is corrupt or not a momba checkpoint ({reason})"
-        ) from None
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise ValueError(
-            f"checkpoint {path} has format version {meta.get('format_version')!r}; this momba "
-            f"reads version {FORMAT_VERSION}"
-        )
-    return meta
-
-
 def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     out = {}
     for key, value in data.items():
@@ -208,6 +182,7 @@ def trial_state(trial: Trial) -> TrialState:
         ValueError: one line, when the folder holds a run of another config (the
             sweep file changed), foreign files, or an unreadable checkpoint.
     """
+    from momba.training.checkpoint import read_checkpoint_meta
     from momba.training.run_folder import RunFolder
 
     folder = RunFolder(trial.folder)

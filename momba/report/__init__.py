@@ -5,9 +5,26 @@ report folder; :func:`add_parser` and :func:`run` are the CLI subcommand.
 Modules: :mod:`~momba.report.collect` (reading), :mod:`~momba.report.stats`
 (IQM, rliable intervals, Shapley), :mod:`~momba.report.tables` (the numbers),
 :mod:`~momba.report.figures` (matplotlib) and :mod:`~momba.report.page` (output).
+Names are imported on first use, so ``momba --help`` does not load JAX or matplotlib.
 """
 
-from momba.report.cli import add_parser, run
-from momba.report.page import write_report
+from __future__ import annotations
 
-__all__ = ["add_parser", "run", "write_report"]
+from typing import Any
+
+_LAZY = {
+    "add_parser": "momba.report.cli",
+    "run": "momba.report.cli",
+    "write_report": "momba.report.page",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name on first use."""
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'momba.report' has no attribute {name!r}")

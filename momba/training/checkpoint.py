@@ -70,16 +70,32 @@ def save_checkpoint(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, A
 
 def load_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read a checkpoint; raise :class:`CheckpointError` (one line) if it is unusable."""
-    path = Path(path)
+    return _read(Path(path), meta_only=False)
+
+
+def read_checkpoint_meta(path: Path) -> dict[str, Any]:
+    """Only the JSON ``meta`` record of a checkpoint (its arrays, e.g. the buffer, stay unread).
+
+    Raises:
+        CheckpointError: one line, as :func:`load_checkpoint`.
+    """
+    return _read(Path(path), meta_only=True)[1]
+
+
+def _read(path: Path, meta_only: bool) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     if not path.is_file():
         raise CheckpointError(
             f"no checkpoint at {path}; allowed: a run folder written by momba train"
         )
     try:
-        with open(path, "rb") as f:
-            raw = f.read()
-        with np.load(io.BytesIO(raw), allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
+        if meta_only:  # np.load of a zip reads members lazily: only `meta` is decompressed
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {"meta": data["meta"]}
+        else:
+            with open(path, "rb") as f:
+                raw = f.read()
+            with np.load(io.BytesIO(raw), allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
         meta = json.loads(arrays.pop("meta").tobytes().decode())
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError, UnicodeDecodeError) as e:
         reason = str(e).splitlines()[0] if str(e) else type(e).__name__

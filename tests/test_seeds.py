@@ -14,8 +14,9 @@ from momba.training.loop import Trainer, resume_seeds, seed_folders, train, trai
 from momba.training.run_folder import RunFolder
 
 TIMING = {"sps", "wall_s", "eval_s"}
-#: Relative tolerance of a seed trained beside others vs alone. XLA's CPU dot kernels for a
-#: seed axis of 2 and of 1 sum float32 products in different orders: one update differs from
+#: Relative tolerance of a seed trained beside others vs alone. XLA's CPU kernels for a
+#: batched matmul (seed axis 2) and a plain one (one seed) sum float32 products in different
+#: orders: one update differs from
 #: the single-seed one by ~1 ulp (6e-8 measured), and the MuJoCo rollouts the policy drives
 #: carry that on. Over a few hundred steps the metrics agree to ~1e-6 (measured); 1e-4
 #: leaves room, and is still far below the change from any other seed or config.

@@ -510,6 +510,23 @@ def _select(mask: jax.Array, new: Any, old: Any) -> Any:
     return jax.tree_util.tree_map(pick, new, old)
 
 
+def _over_seeds(fn: Any) -> Any:
+    """``jax.vmap(fn)`` over a leading seed axis, or ``fn`` itself when there is one seed.
+
+    With one seed the arguments are squeezed instead: the numbers are those of a
+    single-seed call, and XLA uses its plain matmuls (on CPU faster than a batched
+    matmul with a batch of one).
+    """
+
+    def batched(*args):
+        if jax.tree_util.tree_leaves(args)[0].shape[0] != 1:
+            return jax.vmap(fn)(*args)
+        out = fn(*jax.tree_util.tree_map(lambda x: x[0], args))
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], out)
+
+    return batched
+
+
 @functools.lru_cache(maxsize=16)
 def compiled_seeds(agent: Agent) -> dict[str, Any]:
     """Jitted functions of ``N`` independent seeds of one agent, ``vmap``-ed over seeds.
@@ -517,8 +534,9 @@ def compiled_seeds(agent: Agent) -> dict[str, Any]:
     Every state leaf and every input has a leading seed axis ``N`` (states stacked
     by :func:`stack_states`). Each function takes boolean ``(N,)`` masks: a seed
     whose mask is false keeps its state exactly, so seeds at different steps (a
-    resumed run catching up) share one call. Seed ``i``'s numbers are those of
-    :func:`compiled` on its own, up to float reassociation inside batched kernels.
+    resumed run catching up) share one call. With one seed the functions are the
+    single-seed ones (bit-identical to :func:`compiled`); with more, seed ``i``'s
+    numbers are those of :func:`compiled` up to float reassociation in batched kernels.
 
     * ``explore(state, obs (N, obs_dim), pref (N, d), random (N,), active (N,))``
       -> ``(state, actions (N, |A|))``: ``random`` picks the uniform action (both
@@ -535,7 +553,9 @@ def compiled_seeds(agent: Agent) -> dict[str, Any]:
 
     @jax.jit
     def explore_parts(actor, obs_stats, key, obs, pref, random, active):
-        new_stats, new_key, action = jax.vmap(explore_one)(actor, obs_stats, key, obs, pref, random)
+        new_stats, new_key, action = _over_seeds(explore_one)(
+            actor, obs_stats, key, obs, pref, random
+        )
         obs_stats, key = _select(active, (new_stats, new_key), (obs_stats, key))
         return obs_stats, key, action
 
@@ -549,14 +569,14 @@ def compiled_seeds(agent: Agent) -> dict[str, Any]:
 
     @jax.jit
     def reward_update(stats, reward, done, active):
-        new = jax.vmap(lambda s, r, d: update_reward_scale(s, r, d, gamma))(stats, reward, done)
+        new = _over_seeds(lambda s, r, d: update_reward_scale(s, r, d, gamma))(stats, reward, done)
         return _select(active, new, stats)
 
     def observe_reward(state: AgentState, reward, done, active) -> AgentState:
         return state.replace(reward_stats=reward_update(state.reward_stats, reward, done, active))
 
     def train_step(state: AgentState, batches: Batch, learn):
-        new, metrics = jax.vmap(agent.train_step)(state, batches)
+        new, metrics = _over_seeds(agent.train_step)(state, batches)
         return (new if learn is None else _select(learn, new, state)), metrics
 
     return {

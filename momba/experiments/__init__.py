@@ -9,7 +9,7 @@ Names are imported on first use, so ``momba --help`` does not load Ray or JAX.
 
 from __future__ import annotations
 
-from typing import Any
+from momba._lazy import lazy_attributes
 
 _LAZY = {
     "add_parser": "momba.experiments.cli",
@@ -26,12 +26,4 @@ _LAZY = {
 }
 
 __all__ = sorted(_LAZY)
-
-
-def __getattr__(name: str) -> Any:
-    """Import a public name on first use."""
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'momba.experiments' has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _LAZY)

@@ -10,7 +10,7 @@ Names are imported on first use, so ``momba --help`` does not load JAX or matplo
 
 from __future__ import annotations
 
-from typing import Any
+from momba._lazy import lazy_attributes
 
 _LAZY = {
     "add_parser": "momba.report.cli",
@@ -19,12 +19,4 @@ _LAZY = {
 }
 
 __all__ = sorted(_LAZY)
-
-
-def __getattr__(name: str) -> Any:
-    """Import a public name on first use."""
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'momba.report' has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _LAZY)

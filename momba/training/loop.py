@@ -116,7 +116,6 @@ class _Seed:
     rng: np.random.Generator
     step: int = 0
     episodes: int = 0
-    wall_s: float = 0.0
     rows: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     last_train: dict[str, float] = dataclasses.field(default_factory=dict)
     front: FrontEvaluation | None = None
@@ -247,9 +246,8 @@ class Trainer:
         s.buffer.load_state_dict(arrays, meta["buffer"])
         s.rng.bit_generator.state = meta["host_rng"]
         s.step, s.episodes = int(meta["step"]), int(meta["episodes"])
-        s.wall_s = float(meta["wall_s"])
         s.rows, s.last_train = list(meta["rows"]), dict(meta["last_train"])
-        self.wall_s = max(self.wall_s, s.wall_s)
+        self.wall_s = max(self.wall_s, float(meta["wall_s"]))  # the joint clock
         s.folder.write_metrics(s.rows)  # drop rows written after the checkpoint
 
     def _wall(self) -> float:

@@ -67,24 +67,31 @@ def test_expectation():
 
 
 # --------------------------------------------------------------- statistics
-def test_observation_normaliser_matches_numpy():
+def test_observation_normaliser_is_the_exact_running_variance():
     rng = np.random.default_rng(1)
     stream = rng.normal(3.0, 2.0, size=(300, 4))
+    stream[:, 0] += 1000.0  # a high-mean dimension: the δ² form overstates its variance
     stats = ObsNormState.create(4)
     step = jax.jit(update_obs_norm)
-    for o in stream:
-        stats = step(stats, jnp.asarray(o, jnp.float32))
-    mean, var = np.zeros(4), np.ones(4)
     for t, o in enumerate(stream, start=1):
-        delta = o - mean
-        mean = mean + delta / t
-        var = var + (delta**2 - var) / t
-    np.testing.assert_allclose(stats.mean, mean, rtol=1e-4)
-    np.testing.assert_allclose(stats.var, var, rtol=1e-4)
-    # the recursion tracks the sample mean and (asymptotically) the variance
-    np.testing.assert_allclose(mean, stream.mean(0), rtol=1e-10)
+        stats = step(stats, jnp.asarray(o, jnp.float32))
+        if t in (1, 2, 10, 300):  # the population mean/variance of the first t observations
+            np.testing.assert_allclose(stats.mean, stream[:t].mean(0), rtol=1e-5)
+            np.testing.assert_allclose(stats.var, stream[:t].var(0), rtol=2e-3, atol=1e-3)
+    assert float(stats.count) == 300.0
     x = np.array([1.0, 2.0, 3.0, 4.0], np.float32)
-    np.testing.assert_allclose(normalize_obs(stats, x), (x - mean) / np.sqrt(var + 1e-8), rtol=1e-4)
+    expected = (x - stream.mean(0)) / np.sqrt(stream.var(0) + 1e-8)
+    np.testing.assert_allclose(normalize_obs(stats, x), expected, rtol=1e-3)
+
+
+def test_observation_normaliser_hand_case():
+    # o = 2, then 4: μ = 2, σ² = 0 (one sample), then μ = 3, σ² = ((2-3)² + (4-3)²)/2 = 1
+    stats = ObsNormState.create(1)
+    stats = update_obs_norm(stats, jnp.array([2.0]))
+    np.testing.assert_allclose([stats.mean[0], stats.var[0]], [2.0, 0.0])
+    stats = update_obs_norm(stats, jnp.array([4.0]))
+    # the δ² form gives σ² = 0 + ((4 − 2)² − 0)/2 = 2
+    np.testing.assert_allclose([stats.mean[0], stats.var[0]], [3.0, 1.0])
 
 
 def test_reward_scaler_matches_numpy():
@@ -97,13 +104,26 @@ def test_reward_scaler_matches_numpy():
         stats = step(stats, jnp.asarray(r, jnp.float32), jnp.asarray(d), 0.99)
     g, m = np.zeros(3), np.zeros(3)
     for r, d in zip(rewards, dones, strict=True):
-        g = 0.99 * (1 - d) * g + r
+        g = 0.99 * g + r  # accumulate, take the max, then reset at the episode end
         m = np.maximum(m, np.abs(g))
+        g = g * (1 - d)
     np.testing.assert_allclose(stats.max_abs, m, rtol=1e-4)
+    np.testing.assert_allclose(stats.ret, g, rtol=1e-4, atol=1e-6)
     r = np.array([[1.0, -2.0, 0.5]], np.float32)
     np.testing.assert_allclose(
         scale_rewards(stats, r, 3.0), 3.0 * r / np.maximum(m, 1e-2), rtol=1e-4
     )
+
+
+def test_reward_scaler_counts_the_terminal_reward_in_its_own_episode():
+    # episode 1: rewards 1, 1, 10 (ends); episode 2: reward 1. γ = 0.5.
+    # G: 1, 1.5, 10.75 (max 10.75), reset → 0; then 1. The old order (reset before adding)
+    # gave G = 10 at the end of episode 1 and carried it into episode 2 (G = 6).
+    stats = RewardScaleState.create(1)
+    for r, done in [(1.0, False), (1.0, False), (10.0, True), (1.0, False)]:
+        stats = update_reward_scale(stats, jnp.array([r]), jnp.asarray(done), 0.5)
+    np.testing.assert_allclose(stats.max_abs, [10.75])
+    np.testing.assert_allclose(stats.ret, [1.0])
 
 
 def test_tanh_normal_log_prob_matches_change_of_variables():
@@ -173,9 +193,9 @@ def test_terminal_target_is_projected_scaled_scalarised_reward():
         terminated=jnp.ones(1),
         preference=jnp.array([[0.5, 0.5]]),
     )
-    target, rho = agent.critic_target(state, batch, jax.random.PRNGKey(1))
+    target, diag = agent.critic_target(state, batch, jax.random.PRNGKey(1))
     # r̃ = 3 r / M = (1.5, 0.75); ρ = 1.125 → b = (1.125 + 5) / 0.1 = 61.25
-    assert float(rho[0]) == pytest.approx(1.125)
+    assert float(diag["reward_term"]) == pytest.approx(1.125)
     expected = np.zeros(101)
     expected[61], expected[62] = 0.75, 0.25
     np.testing.assert_allclose(target[0], expected, atol=1e-5)

@@ -94,6 +94,8 @@ def read_state(env_id: str, env: gym.Env) -> dict[str, np.ndarray]:
     if env_id == "momba/Humanoid-v4":
         mass = u.model.body_mass
         state["com"] = (mass[:, None] * u.data.xipos).sum(axis=0) / mass.sum()
+    if env_id == "momba/Ant-v4":  # Gymnasium's get_body_com("torso"), as mj_step leaves it
+        state["torso"] = u.data.body("torso").xpos.copy()
     return state
 
 
@@ -102,11 +104,12 @@ def spec_reward(env_id: str, before: dict, after: dict, a: np.ndarray, dt: float
     if env_id == "momba/Humanoid-v4":
         vx = (after["com"][0] - before["com"][0]) / dt
         return np.array([1.25 * vx + 3, 3 - 4 * sq + 3])
-    vx = (after["qpos"][0] - before["qpos"][0]) / dt
     if env_id == "momba/Ant-v4":
-        vy = (after["qpos"][1] - before["qpos"][1]) / dt
+        vx = (after["torso"][0] - before["torso"][0]) / dt
+        vy = (after["torso"][1] - before["torso"][1]) / dt
         c = 1 - 0.5 * sq
         return np.array([vx + c, vy + c])
+    vx = (after["qpos"][0] - before["qpos"][0]) / dt
     if env_id == "momba/HalfCheetah-v4":
         return np.array([min(vx, 4) + 1, 4 - sq + 1])
     if env_id == "momba/Hopper-v4":
@@ -188,18 +191,32 @@ def test_reward_observation_termination_match_spec(env_id: str) -> None:
     env.close()
 
 
-def test_ant_torso_centre_of_mass_is_root_position() -> None:
-    """Ant's vx uses qpos[0:2]: the torso's centre of mass (xipos) equals qpos[:3]."""
+def test_ant_velocity_reads_torso_xpos_one_substep_behind_qpos() -> None:
+    """Ant's vx, vy come from data.body("torso").xpos after mj_step, not from qpos.
+
+    xpos after ``mj_step`` belongs to the start of the last substep, so it lags ``qpos``; the
+    two conventions differ by up to ~0.06 per step on random actions, which this test resolves.
+    """
+    from momba.envs.tasks import ANT_TORSO
+
     env = _make("momba/Ant-v4")
     u = env.unwrapped
-    torso = mujoco.mj_name2id(u.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
-    np.testing.assert_array_equal(u.model.body_ipos[torso], np.zeros(3))
+    assert mujoco.mj_name2id(u.model, mujoco.mjtObj.mjOBJ_BODY, "torso") == ANT_TORSO
+    dt = u.dt
     rng = np.random.default_rng(0)
     env.reset(seed=0)
-    for _ in range(20):
-        env.step(rng.uniform(-1, 1, 8))
-        mujoco.mj_forward(u.model, u.data)  # make the kinematics current for the check
-        np.testing.assert_allclose(u.data.xipos[torso], u.data.qpos[:3], rtol=0, atol=1e-12)
+    gap = 0.0
+    for _ in range(30):
+        before_xpos, before_qpos = u.data.body("torso").xpos.copy(), u.data.qpos.copy()
+        a = rng.uniform(-1, 1, 8)
+        _, r, terminated, _, _ = env.step(a)
+        c = 1 - 0.5 * np.sum(a**2)
+        expected = (u.data.body("torso").xpos[:2] - before_xpos[:2]) / dt + c
+        np.testing.assert_allclose(r, expected, rtol=0, atol=1e-9)
+        gap = max(gap, float(np.max(np.abs((u.data.qpos[:2] - before_qpos[:2]) / dt + c - r))))
+        if terminated:
+            env.reset()
+    assert gap > 1e-3  # the qpos convention really differs, so the check above can fail
     env.close()
 
 

@@ -440,7 +440,7 @@ def _pieces(agent: Agent):
     """Everything the critic update sees, from one jitted function."""
 
     def pieces(state: AgentState, batch: Batch, key: jax.Array):
-        target, rho = agent.critic_target(state, batch, key)
+        target, diag = agent.critic_target(state, batch, key)
         x_next = agent._norm_obs(state.obs_stats, batch.next_obs)
         a_next, logp_next = agent._policy(state.actor, x_next, batch.preference, key)
         out_next = agent._critic_out(state.target_critic, x_next, a_next, batch.preference)
@@ -449,7 +449,7 @@ def _pieces(agent: Agent):
         loss, _ = agent.critic_loss(state.critic, state, batch, target)
         return {
             "target": target,
-            "rho": rho,
+            "rho": diag["reward_term"],
             "logp_next": logp_next,
             "out_next": out_next,
             "out": out,
@@ -512,7 +512,7 @@ def test_vector_critic_heads_target_and_loss_by_hand():
     np.testing.assert_allclose(p["q"], q, rtol=1e-5, atol=1e-6)
     ce = -np.sum(p["target"][None] * np.log(probs), axis=-1)  # (2, B, d)
     np.testing.assert_allclose(p["loss"], ce.sum(-1).mean(-1).sum(), rtol=1e-5)
-    np.testing.assert_allclose(p["rho"], pref @ r_scaled, rtol=1e-6)
+    np.testing.assert_allclose(p["rho"], np.mean(pref @ r_scaled), rtol=1e-6)
 
 
 @pytest.mark.parametrize("name", ["capql", "simba-mse-vector"])

@@ -7,8 +7,8 @@ key). Every function is pure, ``(state, ...) -> (state, ...)``, so it can be
 jitted once and ``vmap``-ed over seeds.
 
 Read :meth:`Agent.update` top to bottom for one gradient step:
-critic (categorical or MSE, scalar or vector) → actor → temperature →
-re-projection of hyperspherical weights → Polyak target update.
+critic (categorical or MSE, scalar or vector) and its re-projection → actor (against
+the re-projected critics) and its re-projection → temperature → Polyak target update.
 """
 
 from __future__ import annotations
@@ -139,9 +139,11 @@ class Agent:
 
     @property
     def target_entropy(self) -> float:
-        """``H̄``; default ``−|A|``."""
+        """``H̄`` in nats; default ``−|A|`` (``target_entropy_per_action · |A|``)."""
         t = self.config.target_entropy
-        return -float(self.action_dim) if t is None else float(t)
+        if t is None:
+            return float(self.config.target_entropy_per_action) * float(self.action_dim)
+        return float(t)
 
     def _optimizer(self, lr: float) -> optax.GradientTransformation:
         return optax.adam(lr, b1=0.9, b2=0.999, eps=1e-8)
@@ -333,13 +335,21 @@ class Agent:
     # -------------------------------------------------------------- learning
     def critic_target(
         self, state: AgentState, batch: Batch, key: jax.Array
-    ) -> tuple[jax.Array, jax.Array]:
-        """Training target of the critics and the scaled scalarised reward.
+    ) -> tuple[jax.Array, dict[str, jax.Array]]:
+        """Training target of the critics, and diagnostics of how it sits on the support.
 
-        Returns ``(target, rho)``: for ``ce`` the projected target distribution,
-        ``(B, n)`` (scalar) or ``(B, d, n)`` (vector); for ``mse`` the target value,
-        ``(B,)`` or ``(B, d)``. ``rho = ωᵀ r̃`` is ``(B,)``; ``r̃`` is the scaled
-        reward (SPEC §2.3), or the raw one when ``reward_scaling`` is off.
+        Returns ``(target, diagnostics)``. ``target``: for ``ce`` the projected target
+        distribution, ``(B, n)`` (scalar) or ``(B, d, n)`` (vector); for ``mse`` the target
+        value, ``(B,)`` or ``(B, d)``. ``diagnostics`` (scalars, means over the batch, and over
+        the objectives of a vector critic):
+
+        * ``target_mass_vmin`` / ``target_mass_vmax``: ``ce``: the projected target mass on the
+          lowest / highest atom; ``mse``: the fraction of targets below ``v_min`` / above
+          ``v_max`` (the support a categorical critic would have). Near 1 means the target is
+          clipped at that end of the support and carries no information about the action.
+        * ``soft_term``: the mean entropy bonus ``−α log π(a'|s', ω)``, in scaled-return units.
+        * ``reward_term``: the mean ``ρ = ωᵀ r̃``, where ``r̃`` is the scaled reward (SPEC §2.3),
+          or the raw one when ``reward_scaling`` is off.
         """
         c = self.config
         pref = batch.preference
@@ -367,6 +377,7 @@ class Agent:
                     z[None, None, :] + soft[:, None, None]
                 )
             target = project(target_atoms, jax.nn.softmax(chosen, axis=-1), z)
+            low, high = jnp.mean(target[..., 0]), jnp.mean(target[..., -1])
         else:
             q_next = chosen[:, 0] if c.critic_output == "scalar" else chosen
             reward = rho if c.critic_output == "scalar" else r_scaled
@@ -374,7 +385,15 @@ class Agent:
                 target = reward + discount * (q_next + soft)
             else:  # CAPQL: Q̂ = r + γ(1−term)(Q'(s', a', ω) − α·1·log π)
                 target = reward + discount[:, None] * (q_next + soft[:, None])
-        return jax.lax.stop_gradient(target), rho
+            low = jnp.mean((target < c.v_min).astype(jnp.float32))
+            high = jnp.mean((target > c.v_max).astype(jnp.float32))
+        diagnostics = {
+            "target_mass_vmin": low,
+            "target_mass_vmax": high,
+            "soft_term": jnp.mean(soft),
+            "reward_term": jnp.mean(rho),
+        }
+        return jax.lax.stop_gradient(target), jax.lax.stop_gradient(diagnostics)
 
     def critic_loss(self, critic: Params, state: AgentState, batch: Batch, target: jax.Array):
         """Critic loss summed over the ensemble, averaged over the batch."""
@@ -404,20 +423,25 @@ class Agent:
         """One gradient update on ``batch``; pure, jit-able. Returns ``(state, metrics)``."""
         c = self.config
         key, k_target, k_actor = jax.random.split(state.key, 3)
-        # 1. critics
-        target, rho = self.critic_target(state, batch, k_target)
+        # 1. critics, re-projected right after their optimiser step (SimbaV2): nothing reads
+        #    the un-projected weights
+        target, diagnostics = self.critic_target(state, batch, k_target)
         (c_loss, q_mean), c_grads = jax.value_and_grad(self.critic_loss, has_aux=True)(
             state.critic, state, batch, target
         )
         c_updates, critic_opt = self._optimizer(c.critic_lr).update(c_grads, state.critic_opt)
         critic = optax.apply_updates(state.critic, c_updates)
+        if c.weight_norm:
+            critic = project_weights(critic)
         state = state.replace(critic=critic, critic_opt=critic_opt)
-        # 2. actor, against the updated critics
+        # 2. actor, against the updated (and re-projected) critics
         (a_loss, logp), a_grads = jax.value_and_grad(self.actor_loss, has_aux=True)(
             state.actor, state, batch, k_actor
         )
         a_updates, actor_opt = self._optimizer(c.actor_lr).update(a_grads, state.actor_opt)
         actor = optax.apply_updates(state.actor, a_updates)
+        if c.weight_norm:
+            actor = project_weights(actor)
         # 3. temperature: loss = −log α · (log π + H̄)
         entropy_gap = jax.lax.stop_gradient(jnp.mean(logp) + self.target_entropy)
         log_alpha, alpha_opt = state.log_alpha, state.alpha_opt
@@ -425,10 +449,7 @@ class Agent:
             alpha_grad = -entropy_gap  # d/d(log α) of −log α · gap
             al_updates, alpha_opt = self._optimizer(c.alpha_lr).update(alpha_grad, alpha_opt)
             log_alpha = optax.apply_updates(log_alpha, al_updates)
-        # 4. re-project hyperspherical weights to unit norm
-        if c.weight_norm:
-            actor, critic = project_weights(actor), project_weights(critic)
-        # 5. Polyak averaging θ̄ ← τθ + (1−τ)θ̄ of the target critics (never re-projected)
+        # 4. Polyak averaging θ̄ ← τθ + (1−τ)θ̄ of the target critics (never re-projected)
         target_critic = optax.incremental_update(critic, state.target_critic, c.tau)
         state = state.replace(
             actor=actor,
@@ -446,7 +467,7 @@ class Agent:
             "alpha": jnp.exp(log_alpha),
             "entropy": -jnp.mean(logp),
             "q_mean": q_mean,
-            "reward_scalarised": jnp.mean(rho),
+            **diagnostics,
         }
         return state, metrics
 

@@ -35,15 +35,21 @@ class ObsNormState:
 
 
 def update_obs_norm(stats: ObsNormState, obs: jax.Array) -> ObsNormState:
-    """One step of the paper's online update with observation ``obs`` ``(obs_dim,)``.
+    """One step of the exact online (Welford) update with observation ``obs`` ``(obs_dim,)``.
 
-    ``δ = o − μ_{t−1};  μ_t = μ_{t−1} + δ/t;  σ²_t = σ²_{t−1} + (δ² − σ²_{t−1})/t``.
+    ``δ = o − μ_{t−1};  μ_t = μ_{t−1} + δ/t;  σ²_t = σ²_{t−1} + (δ·(o − μ_t) − σ²_{t−1})/t``,
+    so ``σ²_t`` is exactly the population variance of the ``t`` observations seen (the
+    starting ``σ² = 1`` has weight ``t − 1 = 0`` at the first step). The paper's ``δ²`` form
+    instead overstates the variance by ``(t−1)/t·δ²`` per step, which for a dimension with a
+    large mean (Hopper's height ≈ 1.25, Ant's quaternion w ≈ 1) lasts thousands of steps.
     """
     t = stats.count + 1.0
-    delta = obs.astype(jnp.float32) - stats.mean
+    obs = obs.astype(jnp.float32)
+    delta = obs - stats.mean
+    mean = stats.mean + delta / t
     return ObsNormState(
-        mean=stats.mean + delta / t,
-        var=stats.var + (delta * delta - stats.var) / t,
+        mean=mean,
+        var=stats.var + (delta * (obs - mean) - stats.var) / t,
         count=t,
     )
 
@@ -70,7 +76,10 @@ class RewardScaleState:
 def update_reward_scale(
     stats: RewardScaleState, reward: jax.Array, done: jax.Array, gamma: float
 ) -> RewardScaleState:
-    """``G ← γ(1 − done)G + r``; ``M ← max(M, |G|)`` (SPEC §2.3).
+    """``G ← γG + r``; ``M ← max(M, |G|)``; then ``G ← 0`` if the episode ended (SPEC §2.3).
+
+    The order is accumulate, take the maximum, reset: the last reward of an episode counts
+    toward that episode's return, and the next episode starts from ``G = 0``.
 
     Args:
         stats: current statistics.
@@ -78,8 +87,9 @@ def update_reward_scale(
         done: terminated or truncated at this step (bool scalar).
         gamma: discount.
     """
-    ret = gamma * (1.0 - done.astype(jnp.float32)) * stats.ret + reward.astype(jnp.float32)
-    return RewardScaleState(ret=ret, max_abs=jnp.maximum(stats.max_abs, jnp.abs(ret)))
+    ret = gamma * stats.ret + reward.astype(jnp.float32)
+    max_abs = jnp.maximum(stats.max_abs, jnp.abs(ret))
+    return RewardScaleState(ret=ret * (1.0 - done.astype(jnp.float32)), max_abs=max_abs)
 
 
 def scale_rewards(stats: RewardScaleState, reward: jax.Array, best_return: float) -> jax.Array:

@@ -14,12 +14,11 @@ Conventions (SPEC §3, and where SPEC is silent, Gymnasium's MuJoCo API):
 * Positions are in metres, angles in radians, velocities in m/s (or rad/s), time in seconds.
   ``dt = frame_skip * model.opt.timestep`` is the duration of one environment step.
 * ``vx`` is the root-x displacement over the step divided by ``dt``.  For Ant the root is the
-  torso's centre of mass, which in ``ant.xml`` coincides with the free joint's position
-  ``qpos[0:3]`` (the torso body holds only a sphere centred at its origin; a test proves
-  ``xipos[torso] == qpos[:3]``), so Ant reads ``qpos``.  For Humanoid it is the mass-weighted
-  centre of mass of all bodies computed from ``xipos`` as ``mj_step`` leaves it (that is,
-  Gymnasium's ``mass_center`` convention: MuJoCo's derived kinematic quantities after ``mj_step``
-  belong to the start of the last substep).
+  ``torso`` body's position ``xpos`` as ``mj_step`` leaves it, which is one substep behind
+  ``qpos`` (MuJoCo's derived kinematic quantities after ``mj_step`` belong to the start of the
+  last substep): the convention of the paper's environment and of Gymnasium's own Ant
+  (``get_body_com("torso")``).  For Humanoid it is the mass-weighted centre of mass of all bodies
+  computed from ``xipos``, by the same convention (Gymnasium's ``mass_center``).
 * Sums over actuators or bodies are accumulated column by column in a fixed order, so a row's
   result never depends on the batch size ``N`` (numpy's reductions may reorder additions).
 """
@@ -236,10 +235,15 @@ def _obs_humanoid(f: Fields) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 
 
+#: Body index of ``torso`` in ant.xml (index 0 is the world body); a test checks it by name.
+ANT_TORSO = 1
+
+
 def _reward_ant(before: Fields, after: Fields, action: np.ndarray, dt: float) -> np.ndarray:
-    # SPEC §3: "vx ... (Ant: torso centre of mass)"; torso CoM == qpos[0:3] in ant.xml
-    vx = _velocity(after["qpos"][:, 0], before["qpos"][:, 0], dt)
-    vy = _velocity(after["qpos"][:, 1], before["qpos"][:, 1], dt)
+    # SPEC §3: "vx ... (Ant: the torso body's position data.body("torso").xpos as MuJoCo leaves
+    # it after mj_step, one substep behind qpos)"
+    vx = _velocity(after["xpos"][:, ANT_TORSO, 0], before["xpos"][:, ANT_TORSO, 0], dt)
+    vy = _velocity(after["xpos"][:, ANT_TORSO, 1], before["xpos"][:, ANT_TORSO, 1], dt)
     # SPEC §3 Ant: "C = 1 − 0.5Σa²"
     c = 1.0 - 0.5 * sum_of_squares(action)
     # SPEC §3 Ant: "vx + C, vy + C"
@@ -511,7 +515,7 @@ TASKS: dict[str, TaskSpec] = {
         act_dim=8,
         reward_dim=2,
         action_bound=(1.0,) * 8,
-        fields=("qpos", "qvel"),
+        fields=("qpos", "qvel", "xpos"),
         model_fields=(),
         objective_names=("forward_x", "forward_y"),
         observation=_obs_qpos2_qvel,

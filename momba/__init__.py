@@ -10,9 +10,16 @@ or the evaluation metrics does not pay JAX's start-up cost.
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Any
 
-from momba import envs  # noqa: F401  (registers the environments)
+# Offscreen rendering (`momba play --video`, render_mode="rgb_array") on a headless Linux
+# machine needs MuJoCo's EGL backend, and MuJoCo reads MUJOCO_GL once, when it is imported.
+if sys.platform.startswith("linux") and "mujoco" not in sys.modules:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+from momba import envs  # noqa: E402, F401  (registers the environments)
 
 __version__ = "0.1.0"
 
@@ -22,6 +29,8 @@ _LAZY = {
     "Config": ("momba.config", "Config"),
     "presets": ("momba.config", "presets"),
     "preset": ("momba.config", "preset"),
+    "load_policy": ("momba.policy", "load_policy"),
+    "Policy": ("momba.policy", "Policy"),
 }
 
 __all__ = ["__version__", "envs", *_LAZY]

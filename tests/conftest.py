@@ -34,3 +34,27 @@ def tiny_config(**overrides) -> Config:
 @pytest.fixture
 def tiny():
     return tiny_config
+
+
+@pytest.fixture(scope="session")
+def trained_run(tmp_path_factory):
+    """A finished run folder (momba/Hopper-v4, 5 evaluation preferences x 2 episodes).
+
+    Cheap on purpose: 120 uniform-random exploration steps and no gradient update
+    (learning_starts > steps), so the actor is its seed's initialisation while the
+    observation statistics, checkpoint, metrics and fronts are those of a real run.
+    Shared by the policy and deploy tests.
+    """
+    import momba
+
+    out = tmp_path_factory.mktemp("trained") / "run"
+    config = tiny_config(
+        steps=120,
+        learning_starts=10_000,
+        eval_every=120,
+        checkpoint_every=120,
+        eval_prefs=5,
+        eval_episodes=2,
+    )
+    momba.train(config, out, progress=False)
+    return out

@@ -1,0 +1,329 @@
+"""A trained run's preference-conditioned policy: :func:`load_policy` and :class:`Policy`.
+
+``momba.load_policy(run_dir)`` reads only the actor's parameters and the
+observation statistics from the run's checkpoint (not the critics, the
+optimiser states or the replay buffer) and returns a :class:`Policy`::
+
+    policy = momba.load_policy("runs/walker")
+    action = policy.act(obs, [0.3, 0.7])  # deterministic, in the env's action bounds
+
+:meth:`Policy.act` runs :meth:`momba.agent.Agent.act` through the same jitted
+function that training and ``momba evaluate`` use, so its actions are the
+evaluator's actions on the same inputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from momba.evaluation.evaluator import FrontEvaluation
+
+#: Algorithms whose run folders hold a policy :func:`load_policy` can load.
+LOADABLE_ALGOS: tuple[str, ...] = ("momba",)
+
+#: Largest ``|sum(preference) - 1|`` :meth:`Policy.act` accepts (float32 inputs sum
+#: to 1 only up to rounding).
+PREFERENCE_SUM_ATOL = 1e-5
+
+
+def objective_names(env_id: str, reward_dim: int) -> tuple[str, ...]:
+    """Names of ``env_id``'s objectives: a momba task's declared names, else ``obj0..``.
+
+    The seven momba tasks declare theirs beside their reward formulas
+    (:attr:`momba.envs.tasks.TaskSpec.objective_names`); MO-Gymnasium envs do not
+    name theirs, so they get ``obj0``, ``obj1``, ...
+    """
+    from momba.envs import ENV_ID_TO_TASK, get_task
+
+    if env_id in ENV_ID_TO_TASK:
+        names = tuple(get_task(ENV_ID_TO_TASK[env_id]).objective_names)
+        if len(names) == reward_dim:
+            return names
+    return tuple(f"obj{i}" for i in range(reward_dim))
+
+
+def check_preferences(
+    preference: Any, reward_dim: int, atol: float = PREFERENCE_SUM_ATOL, dtype: Any = np.float32
+) -> np.ndarray:
+    """``preference`` ``(d,)`` or ``(B, d)`` as a ``(B, d)`` array, checked to be on the simplex.
+
+    Raises:
+        ValueError: one line, for a wrong dimension, a negative or non-finite weight, or
+            a row whose sum is more than ``atol`` away from 1.
+    """
+    w = np.asarray(preference, dtype=np.float64)
+    if w.ndim not in (1, 2) or w.shape[-1] != reward_dim or w.size == 0:
+        raise ValueError(
+            f"preference of shape {w.shape} is invalid; allowed: ({reward_dim},) or "
+            f"(B, {reward_dim}), one weight per objective"
+        )
+    w2 = w.reshape(-1, reward_dim)
+    bad = ~np.isfinite(w2).all(axis=1) | (w2 < 0).any(axis=1)
+    if bad.any():
+        row = w2[np.flatnonzero(bad)[0]]
+        raise ValueError(
+            f"preference {row.tolist()} is invalid; allowed: non-negative finite weights "
+            "summing to 1"
+        )
+    sums = w2.sum(axis=1)
+    off = np.abs(sums - 1.0) > atol
+    if off.any():
+        i = int(np.flatnonzero(off)[0])
+        raise ValueError(
+            f"preference {w2[i].tolist()} sums to {sums[i]:.6g}; allowed: weights summing to 1"
+        )
+    return w2.astype(dtype)
+
+
+@dataclasses.dataclass(frozen=True)
+class Front(FrontEvaluation):
+    """A run's stored evaluation: a :class:`~momba.evaluation.FrontEvaluation` plus its step.
+
+    Attributes:
+        step: environment step of the evaluation.
+        objectives: the ``d`` objective names.
+    """
+
+    step: int = 0
+    objectives: tuple[str, ...] = ()
+
+    @property
+    def std(self) -> np.ndarray:
+        """``(n, d)`` standard deviation of the episode returns per preference (ddof 0)."""
+        return self.episode_returns.std(axis=1)
+
+
+def read_front(run_dir: str | Path, objectives: tuple[str, ...] | None = None) -> Front:
+    """The last front stored under ``run_dir/fronts`` (a run folder of any algo).
+
+    Raises:
+        ValueError: one line, when the folder holds no evaluated front.
+    """
+    from momba.training.run_folder import RunFolder
+
+    folder = RunFolder(run_dir)
+    files = sorted(folder.fronts_dir.glob("step_*.npz"))
+    if not files:
+        raise ValueError(f"{folder.path} holds no evaluated front (no fronts/step_*.npz)")
+    with np.load(files[-1]) as data:
+        a = {k: data[k] for k in data.files}
+    returns = np.asarray(a["returns"], np.float64)
+    n, d = returns.shape
+    episodes = np.asarray(a.get("episode_returns", returns[:, None, :]), np.float64)
+    lengths = np.asarray(a.get("episode_lengths", np.zeros(episodes.shape[:2], np.int64)))
+    return Front(
+        preferences=np.asarray(a["preferences"], np.float64),
+        returns=returns,
+        episode_returns=episodes,
+        episode_lengths=lengths,
+        discounted_returns=a.get("discounted_returns"),
+        gamma=float(a["gamma"]) if "gamma" in a else None,
+        seed=int(a["seed"]) if "seed" in a else 0,
+        step=int(files[-1].stem.removeprefix("step_")),
+        objectives=tuple(objectives) if objectives else tuple(f"obj{i}" for i in range(d)),
+    )
+
+
+class Policy:
+    """The deterministic (or sampled) policy of a trained Momba run.
+
+    Built by :func:`load_policy`. It holds the agent's static description and an
+    :class:`momba.agent.AgentState` whose only filled fields are ``actor`` and
+    ``obs_stats``.
+
+    Attributes:
+        run_dir: the run folder.
+        env_id: the environment the run trained on.
+        reward_dim: number of objectives ``d``.
+        obs_dim: observation size.
+        action_dim: ``|A|``.
+        action_space: the env's ``gymnasium.spaces.Box`` of actions.
+        objectives: the ``d`` objective names (see :func:`objective_names`).
+        step: environment step of the loaded checkpoint.
+        config: the run's :class:`momba.Config`.
+        agent: the :class:`momba.agent.Agent` (static: dimensions and modules).
+    """
+
+    def __init__(self, run_dir: Path, config, agent, state, step: int, action_space):
+        self.run_dir = Path(run_dir)
+        self.config = config
+        self.agent = agent
+        self.state = state
+        self.step = int(step)
+        self.env_id: str = config.env_id
+        self.reward_dim: int = agent.reward_dim
+        self.obs_dim: int = agent.obs_dim
+        self.action_dim: int = agent.action_dim
+        self.action_space = action_space
+        self.objectives = objective_names(self.env_id, self.reward_dim)
+        self._key = None
+
+    def __repr__(self) -> str:
+        return (
+            f"Policy(env_id={self.env_id!r}, step={self.step}, obs_dim={self.obs_dim}, "
+            f"action_dim={self.action_dim}, objectives={self.objectives})"
+        )
+
+    def _inputs(self, obs: Any, preference: Any) -> tuple[np.ndarray, np.ndarray, bool]:
+        o = np.asarray(obs, dtype=np.float32)
+        if o.ndim not in (1, 2) or o.shape[-1] != self.obs_dim:
+            raise ValueError(
+                f"observation of shape {o.shape} is invalid; allowed: ({self.obs_dim},) or "
+                f"(B, {self.obs_dim})"
+            )
+        w = check_preferences(preference, self.reward_dim)
+        single = o.ndim == 1 and np.ndim(preference) == 1
+        o = o.reshape(-1, self.obs_dim)
+        if len(o) != len(w):
+            if len(o) == 1:
+                o = np.repeat(o, len(w), axis=0)
+            elif len(w) == 1:
+                w = np.repeat(w, len(o), axis=0)
+            else:
+                raise ValueError(
+                    f"{len(o)} observations with {len(w)} preferences is invalid; allowed: "
+                    "equal batch sizes, or one of them unbatched"
+                )
+        return o, w, single
+
+    def act(self, obs: Any, preference: Any, deterministic: bool = True) -> np.ndarray:
+        """Actions for observations and preferences, in the env's action bounds.
+
+        Args:
+            obs: ``(obs_dim,)`` or ``(B, obs_dim)`` raw observations.
+            preference: ``(d,)`` or ``(B, d)`` weights on the simplex; an unbatched
+                one is used for every observation (and vice versa).
+            deterministic: ``tanh(mean)`` (what evaluation uses); ``False`` samples the
+                tanh-Gaussian policy with the policy's own PRNG key (see :meth:`seed`).
+
+        Returns:
+            float32 ``(|A|,)`` when both inputs are unbatched, else ``(B, |A|)``.
+
+        Raises:
+            ValueError: one line, for a wrong shape or a preference off the simplex.
+        """
+        o, w, single = self._inputs(obs, preference)
+        fns = _functions(self.agent)
+        if deterministic:
+            out = fns["act"](self.state, o, w)
+        else:
+            if self._key is None:
+                self.seed(0)
+            self._key, out = fns["sample"](self.state, self._key, o, w)
+        out = np.asarray(out, dtype=np.float32)
+        return out[0] if single else out
+
+    def seed(self, seed: int) -> None:
+        """Reset the PRNG key of ``act(..., deterministic=False)``."""
+        import jax
+
+        self._key = jax.random.PRNGKey(int(seed))
+
+    def __call__(self, obs: np.ndarray, preference: np.ndarray) -> np.ndarray:
+        """``act(obs, preference)``: the ``(B, obs_dim), (B, d) -> (B, |A|)`` evaluator form."""
+        return self.act(obs, preference)
+
+    def front(self) -> Front:
+        """The last evaluated front of the run (``fronts/step_*.npz``)."""
+        return read_front(self.run_dir, self.objectives)
+
+
+@functools.lru_cache(maxsize=16)
+def _functions(agent) -> dict[str, Any]:
+    """The jitted ``act`` of :func:`momba.agent.compiled` and a sampling twin."""
+    import jax
+
+    from momba.agent import compiled
+
+    def sample(state, key, obs, pref):
+        key, sub = jax.random.split(key)
+        x = agent._norm_obs(state.obs_stats, obs)
+        unit, _ = agent._policy(state.actor, x, pref, sub)
+        return key, agent._to_env(unit)
+
+    return {"act": compiled(agent)["act"], "sample": jax.jit(sample)}
+
+
+def _seed_runs_hint(path: Path) -> str:
+    seeds = sorted(path.glob("seed_*/config.json"), key=lambda p: p.parent.name)
+    if seeds:
+        return f" (it holds seed runs: load one of them, e.g. {seeds[0].parent})"
+    return ""
+
+
+def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
+    """Load the policy of a Momba run folder (or of one ``seed_<k>`` folder of a ``--seeds`` run).
+
+    Only the actor's parameters and the observation statistics are read from
+    ``checkpoint.npz``; the critics, optimiser states and the replay buffer stay on disk.
+
+    Args:
+        run_dir: a run folder written by ``momba train`` / :func:`momba.train`.
+        step: the checkpoint's step; ``None`` is the latest. A run folder keeps only
+            its latest checkpoint, so any other step is an error.
+
+    Returns:
+        A :class:`Policy`.
+
+    Raises:
+        ValueError: one line, for a folder that is not a run, a baseline run, a
+            missing or foreign checkpoint, or an unkept ``step``.
+    """
+    import jax
+
+    from momba.agent.agent import AgentState
+    from momba.config import from_dict
+    from momba.envs import make_env
+    from momba.training.checkpoint import (
+        CheckpointError,
+        flatten_state,
+        read_checkpoint_meta,
+        unflatten_state,
+    )
+    from momba.training.loop import build_agent
+    from momba.training.run_folder import RunFolder
+
+    path = Path(run_dir)
+    folder = RunFolder(path)
+    if not folder.config_path.is_file():
+        raise ValueError(
+            f"{path} is not a momba run folder (no config.json); allowed: a folder written by "
+            f"momba train{_seed_runs_hint(path)}"
+        )
+    config = from_dict(folder.read_config())
+    if config.algo not in LOADABLE_ALGOS:
+        raise ValueError(
+            f"{path} is a {config.algo} run (a morl-baselines policy, no momba checkpoint); "
+            f"allowed: runs of algo {', '.join(LOADABLE_ALGOS)}"
+        )
+    meta = read_checkpoint_meta(folder.checkpoint_path)
+    kept = int(meta["step"])
+    if step is not None and int(step) != kept:
+        raise ValueError(
+            f"step={step} is invalid; allowed: {kept} (a run folder keeps only its latest "
+            "checkpoint)"
+        )
+    env = make_env(config.env_id)
+    try:
+        agent = build_agent(config, env)
+        action_space = env.action_space
+    finally:
+        env.close()
+    shapes = jax.eval_shape(agent.init, 0)  # no parameters are computed
+    empty = {f.name: None for f in dataclasses.fields(AgentState)}
+    template = AgentState(**{**empty, "actor": shapes.actor, "obs_stats": shapes.obs_stats})
+    template = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), template)
+    keys = list(flatten_state(template))
+    where = str(folder.checkpoint_path)
+    try:
+        with np.load(folder.checkpoint_path, allow_pickle=False) as data:  # reads members lazily
+            arrays = {k: data[k] for k in keys if k in data.files}
+    except (OSError, ValueError) as e:
+        raise CheckpointError(f"checkpoint {where} is unreadable ({e})") from None
+    state = unflatten_state(template, arrays, where)
+    return Policy(path, config, agent, state, kept, action_space)

@@ -177,7 +177,8 @@ class Recorder:
         self.rows.append(row)
         self.front = front
         if self.folder is not None:
-            from momba.plotting import plot_front
+            from momba.envs import objective_names
+            from momba.plotting import front_title, plot_front
 
             arrays = front.to_arrays()
             if eum_preferences is not None:
@@ -188,7 +189,13 @@ class Recorder:
                 front.returns,
                 front.preferences,
                 self.folder.path / "front.png",
-                title=f"{self.config.algo} {self.config.env_id}  step {step}  HV {row['hv']:.4g}",
+                title=front_title(
+                    f"{self.config.algo} {self.config.env_id}  step {step}",
+                    row["hv"],
+                    front.returns,
+                    self.config.env_id,
+                ),
+                names=objective_names(self.config.env_id, front.returns.shape[1]),
             )
         self.tick(step)
         self.bar.set_postfix(hv=f"{row['hv']:.4g}", eum=f"{row['eum']:.4g}")

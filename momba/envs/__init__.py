@@ -13,6 +13,7 @@ from momba.envs.batched import (
     make_batched_env,
 )
 from momba.envs.mujoco_env import MOMujocoEnv
+from momba.envs.objectives import num_objectives, objective_names
 from momba.envs.registration import (
     ENV_ID_TO_TASK,
     MOMBA_ENV_IDS,
@@ -36,6 +37,8 @@ __all__ = [
     "get_task",
     "make_batched_env",
     "make_env",
+    "num_objectives",
+    "objective_names",
     "register_envs",
     "validate_env_id",
 ]

@@ -5,21 +5,30 @@ from momba.evaluation.metrics import (
     cardinality,
     expected_utility,
     front_metrics,
+    hv_zero_reason,
     hypervolume,
     pareto_front,
     sparsity,
 )
-from momba.evaluation.preferences import equally_spaced_preferences, validate_preferences
+from momba.evaluation.preferences import (
+    check_num_preferences,
+    equally_spaced_preferences,
+    min_preferences,
+    validate_preferences,
+)
 
 __all__ = [
     "FrontEvaluation",
     "Policy",
     "cardinality",
+    "check_num_preferences",
     "equally_spaced_preferences",
     "evaluate_front",
     "expected_utility",
     "front_metrics",
+    "hv_zero_reason",
     "hypervolume",
+    "min_preferences",
     "pareto_front",
     "sparsity",
     "validate_preferences",

@@ -103,6 +103,11 @@ def evaluate_front(
         raise ValueError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1")
     if gamma is not None and not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma={gamma!r} is invalid; allowed: a number in [0, 1]")
+    if preferences is not None and np.asarray(preferences).size == 0:  # before any env is built
+        raise ValueError(
+            f"preferences of shape {np.shape(preferences)} hold no preference; allowed: one "
+            "preference of length d (one weight per objective) or an (n, d) array with n >= 1"
+        )
     own_env = isinstance(env, str)
     if own_env:
         n = num_preferences if preferences is None else len(np.atleast_2d(preferences))

@@ -132,3 +132,35 @@ def front_metrics(
         "sparsity": sparsity(p),
         "cardinality": cardinality(p),
     }
+
+
+def hv_zero_reason(
+    points: np.ndarray | list,
+    names: list[str] | None = None,
+    ref_point: np.ndarray | list | None = None,
+) -> str | None:
+    """Why the hypervolume of ``points`` is 0, in a few words; ``None`` when it is not 0.
+
+    HV only counts points that beat the reference point (``0_d`` by default) in *every*
+    objective, so a front with one objective at or below it everywhere (Hopper's height
+    early in training, say) has HV 0 however good the other objectives are.
+
+    Args:
+        points: ``(m, d)`` vector returns.
+        names: the objectives' names (:func:`momba.envs.objective_names`), default
+            ``obj0 ..``.
+        ref_point: ``(d,)`` HV reference; defaults to ``0_d``.
+
+    Returns:
+        e.g. ``"HV 0: every point's jump return is <= 0, the reference point"``.
+    """
+    p = _as_points(points)
+    ref = np.zeros(p.shape[1]) if ref_point is None else np.asarray(ref_point, np.float64)
+    if len(p) and np.any(np.all(p > ref, axis=1)):
+        return None
+    names = list(names) if names is not None else [f"obj{i}" for i in range(p.shape[1])]
+    low = [names[j] for j in range(p.shape[1]) if np.all(p[:, j] <= ref[j])]
+    where = "0" if not np.any(ref) else np.array2string(ref, precision=4)
+    if low:
+        return f"HV 0: every point's {'/'.join(low)} return is <= {where}, the reference point"
+    return f"HV 0: no point is above the reference point {where} in every objective"

@@ -26,6 +26,45 @@ def _energy_directions(d: int, n: int) -> np.ndarray:
     return dirs / dirs.sum(axis=1, keepdims=True)
 
 
+def min_preferences(d: int) -> int:
+    """The fewest evaluation preferences a ``d``-objective task allows: ``max(2, d)``.
+
+    Two points are the least a front needs; for ``d >= 3`` the energy set must also hold
+    the ``d`` simplex corners. ``eval_prefs`` / ``--eval-prefs`` follow this rule everywhere.
+    """
+    return max(2, int(d))
+
+
+def check_num_preferences(
+    n: int, d: int | None, name: str = "eval_prefs", env_id: str | None = None
+) -> int:
+    """Check a number of evaluation preferences before anything is built.
+
+    Args:
+        n: the number asked for.
+        d: the task's number of objectives, or ``None`` when it is not known yet (then only
+            ``n >= 2`` is checked).
+        name: how the user wrote it, e.g. ``"--eval-prefs"`` or ``"eval_prefs"``.
+        env_id: the env, named in the message.
+
+    Returns:
+        ``n``.
+
+    Raises:
+        ValueError: one line with the real minimum, :func:`min_preferences` ``(d)``.
+    """
+    sep = " " if name.startswith("-") else "="
+    low = min_preferences(d if d is not None else 2)
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < low:
+        if d is None:
+            allowed = "an integer >= 2 (and >= the env's number of objectives)"
+        else:
+            task = f"{env_id} has {d} objectives" if env_id else f"{d} objectives"
+            allowed = f"an integer >= {low} ({task}; the minimum is max(2, objectives))"
+        raise ValueError(f"{name}{sep}{n!r} is invalid; allowed: {allowed}")
+    return int(n)
+
+
 def equally_spaced_preferences(d: int, n: int = 100) -> np.ndarray:
     """Return ``n`` well-spread preferences on the ``d``-simplex (SPEC §4).
 
@@ -43,9 +82,10 @@ def equally_spaced_preferences(d: int, n: int = 100) -> np.ndarray:
     """
     if not isinstance(d, int | np.integer) or d < 2:
         raise ValueError(f"number of objectives d={d!r} is invalid; allowed: an integer >= 2")
-    if not isinstance(n, int | np.integer) or n < max(2, d):
+    if not isinstance(n, int | np.integer) or n < min_preferences(d):
         raise ValueError(
-            f"number of preferences n={n!r} is invalid; allowed: an integer >= {max(2, d)}"
+            f"number of preferences n={n!r} is invalid; allowed: an integer >= "
+            f"{min_preferences(d)} (max(2, d) for d={d} objectives)"
         )
     if d == 2:
         k = np.arange(n, dtype=np.float64) / (n - 1)

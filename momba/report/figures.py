@@ -9,6 +9,7 @@ is black).
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -18,6 +19,33 @@ from momba.report.tables import Analysis, CriticSizeRow, NormAblation
 
 #: Resolution of the PNG files.
 DPI = 150
+#: Font sizes (points) of panel titles, axis labels, tick labels and legends: readable when a
+#: figure is shown at its own size.
+TITLE_SIZE, LABEL_SIZE, TICK_SIZE, LEGEND_SIZE = 10, 9, 8, 7
+
+
+def seeds_text(n: int) -> str:
+    """``"1 seed"``, ``"5 seeds"``."""
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
+def ci_note(n: int) -> str:
+    """What a legend adds to an estimate over ``n`` seeds: a 1-seed interval is no interval."""
+    return "1 seed: no CI" if n == 1 else f"n={n}"
+
+
+def no_data(ax, clear_ticks: bool = True) -> None:
+    """Mark an empty panel: the words "no data" in its centre (and no ticks, unless shared)."""
+    ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes, color="grey")
+    if clear_ticks:
+        ax.set_xticks([])
+        ax.set_yticks([])
+
+
+def _suptitle(fig, text: str, width_in: float) -> None:
+    """A figure title wrapped to the figure's width, so it never widens the canvas."""
+    chars = max(30, int(width_in * 72 / (0.6 * TITLE_SIZE + 1)))  # ~0.6 em per character
+    fig.suptitle(textwrap.fill(text, chars), fontsize=TITLE_SIZE + 1)
 
 
 def _pyplot():
@@ -74,12 +102,18 @@ def plot_curves(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
             width = 2.0 if label == analysis.reference else 1.2
             n = len(gs.group.runs)
             marker = "o" if len(x) == 1 else None
-            ax.plot(x, y, color=colour[label], lw=width, marker=marker, label=f"{label} (n={n})")
-            ax.fill_between(x, lo, hi, color=colour[label], alpha=0.15, lw=0)
+            ax.plot(
+                x, y, color=colour[label], lw=width, marker=marker, label=f"{label} ({ci_note(n)})"
+            )
+            if n > 1:  # one seed has no interval: no band
+                ax.fill_between(x, lo, hi, color=colour[label], alpha=0.15, lw=0)
+        if not labels:
+            no_data(ax)
         ax.set_xlabel("environment steps")
         ax.set_ylabel(f"{name} (IQM over seeds)")
         ax.grid(alpha=0.3)
-    axes[1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
+    if labels:
+        axes[1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
     fig.suptitle(f"{env_id}: training curves (IQM, 95% CI)")
     return _save(fig, stem)
 
@@ -93,6 +127,7 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
     variant with a panel per pair of objectives. Axes are shared.
     """
     plt = _pyplot()
+    from momba.envs import objective_names
     from momba.evaluation.metrics import pareto_front
 
     fronts: dict[str, list[tuple[int, np.ndarray]]] = {}
@@ -100,6 +135,7 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
         gs = analysis.groups.get((env_id, label))
         if gs is None:
             continue
+        fronts[label] = []  # a variant without any front still gets a ("no data") panel
         for run in gs.group.runs:
             arrays = run.front(gs.group.final_step)
             if arrays is None:
@@ -111,9 +147,10 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
             returns = returns[np.isfinite(returns).all(axis=1)]
             if len(returns):
                 fronts.setdefault(label, []).append((run.seed, returns))
-    if not fronts:
+    if not any(fronts.values()):
         return []
-    d = next(iter(fronts.values()))[0][1].shape[1]
+    d = next(runs for runs in fronts.values() if runs)[0][1].shape[1]
+    names = objective_names(env_id, d)
     for label in [lab for lab, runs in fronts.items() if any(r.shape[1] != d for _, r in runs)]:
         analysis.notes.append(f"{env_id} / {label}: fronts with other than {d} objectives")
         del fronts[label]
@@ -130,8 +167,15 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
             for c, pair in enumerate(pairs)
         ]
     share = "all" if len(pairs) == 1 else "col"  # a column per pair of objectives
+    width = max(4.2 * cols, 5.0)  # one panel still leaves room for a readable title
     fig, axes = plt.subplots(
-        rows, cols, figsize=(3.4 * cols, 3.0 * rows), squeeze=False, sharex=share, sharey=share
+        rows,
+        cols,
+        figsize=(width, 3.6 * rows + 0.6),
+        squeeze=False,
+        sharex=share,
+        sharey=share,
+        layout="constrained",
     )
     flat = axes.ravel()
     cmap = plt.get_cmap("viridis")
@@ -144,19 +188,23 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
                 returns[:, i], returns[:, j], s=6, color=c, alpha=0.5, lw=0, label=f"seed {seed}"
             )
             nd = pareto_front(returns)
-            ax.scatter(nd[:, i], nd[:, j], s=12, facecolors="none", edgecolors=[c], lw=0.6)
-        ax.set_title(f"{label} ({len(runs)} seeds)", fontsize=9)
-        ax.set_xlabel(f"objective {i + 1}", fontsize=8)
-        ax.set_ylabel(f"objective {j + 1}", fontsize=8)
-        ax.tick_params(labelsize=7)
+            ax.scatter(nd[:, i], nd[:, j], s=16, facecolors="none", edgecolors=[c], lw=0.7)
+        if not runs:
+            no_data(ax, clear_ticks=False)  # the axes are shared with the other panels
+        ax.set_title(f"{label} ({seeds_text(len(runs))})", fontsize=TITLE_SIZE)
+        ax.set_xlabel(f"{names[i]} return", fontsize=LABEL_SIZE)
+        ax.set_ylabel(f"{names[j]} return", fontsize=LABEL_SIZE)
+        ax.tick_params(labelsize=TICK_SIZE)
         ax.grid(alpha=0.3)
-    flat[0].legend(fontsize=6, loc="best", markerscale=1.5)
+    first = next(flat[k] for label, _, k in cells if fronts[label])
+    first.legend(fontsize=LEGEND_SIZE, loc="best", markerscale=1.5)
     for ax in flat[len(cells) :]:
         ax.set_visible(False)
-    fig.suptitle(
-        f"{env_id}: final fronts, all seeds overlaid (colour = seed, rings = non-dominated)"
+    _suptitle(
+        fig,
+        f"{env_id}: final fronts, all seeds overlaid (colour = seed, rings = non-dominated)",
+        width,
     )
-    fig.tight_layout()
     return _save(fig, stem)
 
 
@@ -178,7 +226,10 @@ def plot_aggregate(analysis: Analysis, stem: Path) -> list[Path]:
                 color=colour[row.label],
                 capsize=3,
             )
-        ax.set_yticks(range(len(entries)), [r.label for r in entries], fontsize=8)
+        if not entries:
+            no_data(ax)
+        ticks = [r.label + (" (1 seed: no CI)" if r.num_seeds == 1 else "") for r in entries]
+        ax.set_yticks(range(len(entries)), ticks, fontsize=8)
         ax.invert_yaxis()
         ax.axvline(1.0, color="grey", lw=0.8, ls="--")
         ax.set_xlabel(f"normalised {metric.upper()} (IQM, 95% CI)")

@@ -267,8 +267,11 @@ def test_reference_and_incomplete_options(results, tmp_path):
 def test_user_errors(tmp_path):
     with pytest.raises(ValueError, match="no run folders under"):
         collect(tmp_path)
-    with pytest.raises(ValueError, match="not a folder"):
+    with pytest.raises(ValueError, match="does not exist"):
         collect(tmp_path / "missing")
+    (tmp_path / "file.txt").write_text("x")
+    with pytest.raises(ValueError, match="not a folder"):
+        collect(tmp_path / "file.txt")
     old = tmp_path / "old"
     old.mkdir()
     (old / "config.json").write_text(json.dumps({"momba_format": 999, "config": {}}))

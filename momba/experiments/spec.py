@@ -233,6 +233,19 @@ def _parse_variant(item: Any, index: int) -> _Variant:
     return _Variant(str(name), label, algo, _parse_set(data.get("set"), f"{where}.set"), steps)
 
 
+def _yaml_reason(error: yaml.YAMLError) -> str:
+    """A YAML error in one line, with the file's own line and column (not ``<unicode string>``)."""
+    mark = getattr(error, "problem_mark", None)
+    problem = getattr(error, "problem", None)
+    if mark is None or problem is None:
+        return " ".join(str(error).replace('in "<unicode string>", ', "").split())
+    text = f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+    context, start = getattr(error, "context", None), getattr(error, "context_mark", None)
+    if context and start is not None:
+        text += f" ({context} started at line {start.line + 1}, column {start.column + 1})"
+    return " ".join(text.split())
+
+
 def load_sweep_data(path: str | Path) -> dict[str, Any]:
     """The parsed YAML of a sweep file (a mapping), or a one-line error."""
     path = Path(path)
@@ -241,8 +254,7 @@ def load_sweep_data(path: str | Path) -> dict[str, Any]:
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as e:
-        reason = " ".join(str(e).split())
-        raise ValueError(f"sweep file {path} is not valid YAML ({reason})") from None
+        raise ValueError(f"sweep file {path} is not valid YAML: {_yaml_reason(e)}") from None
     if not isinstance(data, Mapping):
         raise ValueError(f"sweep file {path} must hold a mapping with keys {', '.join(SWEEP_KEYS)}")
     return dict(data)

@@ -229,6 +229,8 @@ def collect(root: str | Path, include_incomplete: bool = False) -> Collection:
             same ``(env_id, label, seed)``.
     """
     root = Path(root)
+    if not root.exists():
+        raise ValueError(f"RESULTS_ROOT {root} does not exist; allowed: a folder of run folders")
     if not root.is_dir():
         raise ValueError(f"RESULTS_ROOT {root} is not a folder; allowed: a folder of run folders")
     paths = find_run_folders(root)

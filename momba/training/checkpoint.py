@@ -82,6 +82,18 @@ def read_checkpoint_meta(path: Path) -> dict[str, Any]:
     return _read(Path(path), meta_only=True)[1]
 
 
+def _corrupt_reason(error: BaseException) -> str:
+    """Our own words for why a checkpoint could not be read (never numpy's pickle advice)."""
+    if isinstance(error, zipfile.BadZipFile | EOFError):
+        return "not a complete .npz archive: truncated, e.g. by a full disk or a copy cut short"
+    text = str(error).splitlines()[0] if str(error) else type(error).__name__
+    if "pickle" in text:  # np.load's guess for a file that is no .npz at all
+        return "not an .npz archive"
+    if isinstance(error, KeyError):
+        return "no meta record"
+    return text
+
+
 def _read(path: Path, meta_only: bool) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     if not path.is_file():
         raise CheckpointError(
@@ -98,7 +110,7 @@ def _read(path: Path, meta_only: bool) -> tuple[dict[str, np.ndarray], dict[str,
                 arrays = {k: data[k] for k in data.files}
         meta = json.loads(arrays.pop("meta").tobytes().decode())
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError, UnicodeDecodeError) as e:
-        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        reason = _corrupt_reason(e)
         raise CheckpointError(
             f"checkpoint {path} is corrupt or not a momba checkpoint ({reason})"
         ) from None

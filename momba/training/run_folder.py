@@ -28,7 +28,13 @@ from momba.training.files import atomic_savez, atomic_write
 
 #: Columns of ``metrics.csv``, in order. Losses are those of the last update before
 #: the evaluation (empty before learning starts). ``sps``: environment steps per second
-#: of training since the previous evaluation (evaluation time excluded).
+#: of training since the previous evaluation (evaluation time excluded). The last four
+#: describe that update's critic target (:meth:`momba.agent.Agent.critic_target`):
+#: ``target_mass_vmin``/``target_mass_vmax`` the batch-mean projected target mass on the
+#: lowest/highest atom (MSE critics: the fraction of targets below ``v_min``/above
+#: ``v_max``; vector critics: averaged over objectives), ``soft_term`` the mean entropy
+#: bonus ``−α log π(a'|s', ω)`` and ``reward_term`` the mean ``ρ = ωᵀ r̃``, both in
+#: scaled-return units. Baselines leave the training columns empty.
 METRIC_COLUMNS = (
     "step",
     "hv",
@@ -44,11 +50,45 @@ METRIC_COLUMNS = (
     "alpha",
     "entropy",
     "q_mean",
+    "target_mass_vmin",
+    "target_mass_vmax",
+    "soft_term",
+    "reward_term",
 )
 
 
 class RunFolderError(ValueError):
     """A folder that cannot be used for this run."""
+
+
+def check_seed_root(root: str | Path) -> Path:
+    """Check ``root`` can hold the ``seed_<k>`` folders of a multi-seed run (``--seeds``).
+
+    Allowed: a new or empty folder, or one that holds only ``seed_<k>`` folders (more seeds of
+    a multi-seed run; each seed folder is then checked by :meth:`RunFolder.check_new`).
+
+    Raises:
+        RunFolderError: one line, for a file, a single-seed run folder, or other files.
+    """
+    root = Path(root)
+    allowed = "allowed: a new or empty folder, or one holding only seed_<k> run folders"
+    if root.exists() and not root.is_dir():
+        raise RunFolderError(f"--out {root} is a file; {allowed}")
+    if not root.is_dir():
+        return root
+    if (root / "config.json").exists() or (root / CHECKPOINT_NAME).exists():
+        raise RunFolderError(
+            f"--out {root} already holds a single-seed momba run; {allowed} "
+            f"(or continue it with --resume {root})"
+        )
+    others = sorted(
+        p.name
+        for p in root.iterdir()
+        if not (p.is_dir() and p.name.startswith("seed_") and p.name[5:].isdigit())
+    )
+    if others:
+        raise RunFolderError(f"--out {root} already holds other files ({others[0]}); {allowed}")
+    return root
 
 
 class RunFolder:
@@ -93,14 +133,7 @@ class RunFolder:
             extra: more top-level keys for ``config.json`` (e.g. a baseline's own
                 hyperparameters under ``"baseline"``); :meth:`read_config` ignores them.
         """
-        if self.path.exists() and not self.path.is_dir():
-            raise RunFolderError(f"--out {self.path} is a file; allowed: a new or empty folder")
-        if self.path.is_dir() and any(self.path.iterdir()):
-            what = "a momba run" if self.config_path.exists() else "other files"
-            raise RunFolderError(
-                f"--out {self.path} already holds {what}; allowed: a new or empty folder "
-                f"(or continue it with --resume {self.path})"
-            )
+        self.check_new(config_dict)
         record = {"momba_format": FORMAT_VERSION, "momba_version": version, "config": config_dict}
         for key, value in (extra or {}).items():
             if key in record:
@@ -109,8 +142,49 @@ class RunFolder:
         self.fronts_dir.mkdir(parents=True, exist_ok=True)
         atomic_write(self.config_path, json.dumps(record, indent=2, sort_keys=True).encode())
 
+    def check_new(self, config_dict: dict[str, Any] | None = None) -> None:
+        """Raise unless :meth:`create` can start a run here; reads a little, writes nothing.
+
+        Args:
+            config_dict: the new run's config; when the folder already holds a run, the
+                message says whether it is this run (continue it with ``--resume``) or a run
+                of another config, and which fields differ.
+
+        Raises:
+            RunFolderError: one line, for a file, or a folder that already holds files.
+        """
+        if self.path.exists() and not self.path.is_dir():
+            raise RunFolderError(f"--out {self.path} is a file; allowed: a new or empty folder")
+        if not self.path.is_dir() or not any(self.path.iterdir()):
+            return
+        allowed = "allowed: a new or empty folder"
+        if not self.config_path.exists():
+            raise RunFolderError(f"--out {self.path} already holds other files; {allowed}")
+        try:
+            old = json.loads(self.config_path.read_text()).get("config", {})
+        except (OSError, ValueError, AttributeError):
+            old = {}
+        algo = old.get("algo", "momba") if isinstance(old, dict) else "momba"
+        if algo != "momba":
+            raise RunFolderError(
+                f"--out {self.path} already holds a {algo!r} baseline run (baselines keep no "
+                f"checkpoint and cannot be resumed); {allowed}"
+            )
+        if config_dict is not None and isinstance(old, dict) and old != config_dict:
+            diff = sorted(k for k in {*old, *config_dict} if old.get(k) != config_dict.get(k))
+            raise RunFolderError(
+                f"--out {self.path} already holds a momba run of another config (it differs in "
+                f"{', '.join(diff)}); {allowed}"
+            )
+        raise RunFolderError(
+            f"--out {self.path} already holds a momba run; {allowed} "
+            f"(or continue it with --resume {self.path})"
+        )
+
     def read_config(self) -> dict[str, Any]:
         """The stored config dict; raise a one-line error for a foreign or old folder."""
+        if not self.path.exists():
+            raise RunFolderError(f"{self.path} does not exist; allowed: a momba run folder")
         if not self.config_path.is_file():
             raise RunFolderError(f"{self.path} is not a momba run folder (no config.json)")
         try:

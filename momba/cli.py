@@ -62,7 +62,7 @@ def _train_parser(sub) -> None:
     p.add_argument(
         "--algo",
         default="momba",
-        help="momba (default) or a morl-baselines method: capql-mb, gpi-ls, pgmorl "
+        help="momba (default) or a baseline: capql-mb, gpi-ls, pgmorl, dpmorl "
         '(needs pip install "momba[baselines]")',
     )
     p.add_argument(

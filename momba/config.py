@@ -20,8 +20,8 @@ CriticLoss = Literal["ce", "mse"]
 CriticOutput = Literal["scalar", "vector"]
 PreferenceSampling = Literal["episode", "step"]
 
-#: Training algorithms: momba's agent and the morl-baselines methods of ``momba[baselines]``.
-ALGOS: tuple[str, ...] = ("momba", "capql-mb", "gpi-ls", "pgmorl")
+#: Training algorithms: momba's agent and the baselines of ``momba[baselines]``.
+ALGOS: tuple[str, ...] = ("momba", "capql-mb", "gpi-ls", "pgmorl", "dpmorl")
 DoubleQ = Literal["scalarised", "elementwise"]
 
 

@@ -53,8 +53,10 @@ def _hide(monkeypatch, package: str) -> None:
 
 
 @pytest.mark.parametrize("algo", BASELINE_ALGOS)
-@pytest.mark.parametrize("package", ["morl_baselines", "torch"])
+@pytest.mark.parametrize("package", ["library", "torch"])
 def test_missing_extra_is_a_one_line_error(monkeypatch, tmp_path, algo, package):
+    if package == "library":  # the library the algo is built on
+        package = "stable_baselines3" if algo == "dpmorl" else "morl_baselines"
     _hide(monkeypatch, package)
     with pytest.raises(ValueError) as info:
         require_extra(algo)

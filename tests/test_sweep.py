@@ -121,7 +121,11 @@ def test_shipped_sweeps_expand(path):
         "momba/Humanoid-v4",
     }
     assert {t.config.seed for t in full.trials} == set(range(10))
-    assert {t.config.steps for t in full.trials} == {1_000_000}
+    budgets = {"dpmorl": 10_000_000}  # variants with their own step count (paper budgets)
+    assert {t.config.steps for t in full.trials if t.config.label not in budgets} == {1_000_000}
+    assert all(
+        t.config.steps == budgets[t.config.label] for t in full.trials if t.config.label in budgets
+    )
     assert {(t.config.eval_prefs, t.config.eval_episodes) for t in full.trials} == {(100, 5)}
     labels = list(dict.fromkeys(t.config.label for t in full.trials))
     assert len(full.trials) == 7 * 10 * len(labels)
@@ -129,7 +133,7 @@ def test_shipped_sweeps_expand(path):
     assert len(cpu.trials) < len(full.trials) and max(t.config.steps for t in cpu.trials) <= 2000
     assert cpu.root == Path("runs") / f"{path.stem}-cpu" and full.root == Path("runs") / path.stem
     expected = {
-        "main": ["momba", "capql"],
+        "main": ["momba", "capql", "dpmorl"],
         "norm_ablation": [
             "momba",
             *("no-fn", "no-on", "no-wn", "no-fn-on", "no-fn-wn", "no-on-wn", "no-norm"),

@@ -5,7 +5,9 @@ from `morl-baselines <https://github.com/LucasAlegre/morl-baselines>`_ 1.3.0 wit
 library's published defaults, on any momba or MO-Gymnasium id, offline (W&B disabled), and
 evaluates it with :func:`momba.evaluation.evaluate_front` (SPEC §4: undiscounted returns,
 deterministic actions, ``eval_prefs`` preferences x ``eval_episodes`` episodes; PGMORL: its
-current population). The run folder has the format of a momba run (``config.json``,
+current population). DPMORL (``dpmorl``, not in morl-baselines) is momba's implementation
+on Stable-Baselines3 PPO (:mod:`momba.baselines.dpmorl`), evaluated on its current (policy,
+utility) pairs. The run folder has the format of a momba run (``config.json``,
 ``metrics.csv``, ``fronts/step_*.npz``, ``front.png``), so ``momba report`` compares baselines
 with Momba. docs/baselines.md lists the defaults and every difference from morl-baselines' own
 evaluation.
@@ -24,7 +26,7 @@ if TYPE_CHECKING:
     from momba.training.loop import TrainResult
 
 #: The ``Config.algo`` values this package trains.
-BASELINE_ALGOS: tuple[str, ...] = ("capql-mb", "gpi-ls", "pgmorl")
+BASELINE_ALGOS: tuple[str, ...] = ("capql-mb", "gpi-ls", "pgmorl", "dpmorl")
 
 #: The install command printed by :func:`require_extra`.
 INSTALL_HINT = 'pip install "momba[baselines]"'
@@ -34,6 +36,7 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
     "capql-mb": ("torch", "morl_baselines.multi_policy.capql.capql"),
     "gpi-ls": ("torch", "morl_baselines.multi_policy.gpi_pd.gpi_pd_continuous_action"),
     "pgmorl": ("torch", "morl_baselines.multi_policy.pgmorl.pgmorl"),
+    "dpmorl": ("torch", "stable_baselines3"),
 }
 
 

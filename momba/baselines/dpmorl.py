@@ -1,0 +1,522 @@
+"""DPMORL (``--algo dpmorl``): one Stable-Baselines3 PPO policy per utility function.
+
+Written for momba from the description in Cai et al., "Distributional Pareto-Optimal
+Multi-Objective Reinforcement Learning" (NeurIPS 2023) and the Momba paper's appendix (the
+setting the paper ran with the authors' code); no code of the authors' is used.
+
+1. **Utility functions** (:mod:`momba.baselines.utilities`): ``num_linear`` linear utilities
+   with positive weights, then ``num_policies - num_linear`` strictly increasing, Lipschitz,
+   monotone neural utilities trained for diversity, all over *normalised* return vectors
+   ``z ∈ [0, 1]^d``, generated deterministically from the seed and saved in the run folder
+   (``utilities.npz``, ``utilities.json``; :func:`momba.baselines.utilities.load_utilities`).
+2. **Normalisation** (:class:`ReturnNormaliser`): ``z_i = (G_i - lo_i) / (hi_i - lo_i)``, where
+   ``lo_i`` and ``hi_i`` are the smallest and largest values of objective ``i``'s cumulative
+   return ``G_t`` (``G_0 = 0`` included) seen so far in the training episodes of all policies,
+   updated at every step before that step's reward is computed (so training returns map into
+   ``[0, 1]``). No per-env constants.
+3. **Policies**: policy ``i`` is an SB3 ``PPO("MlpPolicy")`` with SB3's defaults
+   (:data:`DEFAULTS`) on its own env, whose scalar reward (:class:`UtilityReward`) is
+
+       u_i(z(G_{t+1})) - u_i(z(G_t))  +  lam · mean_j(r_j / (hi_j - lo_j))
+
+   (both utility terms with the same, current statistics; the second term is the env's reward
+   vector normalised like ``z`` and scalarised with equal weights). With
+   ``augment_state=True`` the observation is extended with ``z(G_t)`` (the DPMORL paper's
+   Algorithm 1; off by default, as in the authors' code the Momba paper ran).
+4. **Schedule**: round-robin. One *round* trains every policy for one PPO iteration
+   (``n_steps`` environment steps, then its update); the policies share the step budget
+   equally, as ``num_policies`` independent runs of ``steps / num_policies`` steps would. A run
+   stops at the first round end at or after ``steps`` (``steps`` rounded up to whole rounds:
+   1e7 steps with 10 policies x 2048 are 489 rounds, 10,014,720 steps).
+5. **Evaluation** (momba's protocol, as for PGMORL): at step 0, at the first round end at or
+   after every multiple of ``eval_every`` and at the end, each current (policy, utility) pair
+   runs ``eval_episodes`` episodes with the Gaussian mean (SB3's ``deterministic=True``); each
+   policy's mean undiscounted vector return is one point of the front; HV with reference point
+   0, EUM over the standard ``eval_prefs`` preferences. The stored front's ``preferences`` row
+   ``i`` is utility ``i``'s mean gradient over ``[0, 1]^d`` (L1-normalised; the weights of a
+   linear utility), a label for plots only.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from momba.baselines.evaluation import Recorder
+from momba.baselines.session import (
+    count_params,
+    create_folder,
+    offline_session,
+    prepare_config,
+    seeded_env,
+    split_options,
+)
+from momba.baselines.utilities import (
+    UtilityFunction,
+    generate_utilities,
+    save_utilities,
+)
+from momba.config import Config
+
+#: ``stable_baselines3.PPO.__init__`` defaults of stable-baselines3 2.9.2 (a test checks they
+#: still match the installed library). ``policy_kwargs=None`` is SB3's ``MlpPolicy`` default:
+#: separate actor and critic MLPs ``[64, 64]`` with tanh, state-independent log-std (the
+#: paper's "3-layer MLP" policies).
+DEFAULTS: dict[str, Any] = {
+    "learning_rate": 3e-4,
+    "n_steps": 2048,
+    "batch_size": 64,
+    "n_epochs": 10,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "clip_range": 0.2,
+    "clip_range_vf": None,
+    "normalize_advantage": True,
+    "ent_coef": 0.0,
+    "vf_coef": 0.5,
+    "max_grad_norm": 0.5,
+    "use_sde": False,
+    "sde_sample_freq": -1,
+    "target_kl": None,
+    "policy_kwargs": None,
+}
+
+#: DPMORL's own settings (:data:`SOURCES` says where each value comes from).
+TRAIN_DEFAULTS: dict[str, Any] = {
+    "num_policies": 10,
+    "num_linear": 3,
+    "lam": 0.1,
+    "augment_state": False,
+    "utility_hidden": 32,
+    "utility_slope": 0.05,
+    "utility_train_steps": 300,
+    "utility_lr": 1e-2,
+    "utility_batch_size": 128,
+    "utility_alpha": 1.0,
+    "utility_lipschitz_max": 20.0,
+}
+
+#: Where every default comes from (recorded in ``config.json``).
+SOURCES: dict[str, str] = {
+    **{k: "stable-baselines3 2.9.2 PPO.__init__ default" for k in DEFAULTS},
+    "num_policies": "Momba paper, appendix: at most 10 policies per environment",
+    "num_linear": "momba's choice (DPMORL includes linear utilities; the split is not given)",
+    "lam": "the DPMORL authors' run command (lambda 0.1), SPEC §7",
+    "augment_state": "Momba paper, appendix: the authors' code does not augment the state",
+    "utility_hidden": "momba's choice",
+    "utility_slope": "momba's choice (keeps every partial derivative > 0)",
+    "utility_train_steps": "momba's choice",
+    "utility_lr": "momba's choice",
+    "utility_batch_size": "momba's choice",
+    "utility_alpha": "momba's choice (value and ordering diversity weighted equally)",
+    "utility_lipschitz_max": "momba's choice",
+}
+
+#: Smallest span ``hi - lo`` the normaliser divides by.
+SPAN_FLOOR = 1e-6
+
+_POSITIVE_INTS = ("n_steps", "batch_size", "n_epochs", "num_policies")
+
+
+class ReturnNormaliser:
+    """Running per-objective minimum and maximum of cumulative returns (``G_0 = 0`` included).
+
+    One instance is shared by all policies' training envs of a run.
+
+    Args:
+        d: number of objectives.
+    """
+
+    def __init__(self, d: int):
+        self.lo = np.zeros(d)
+        self.hi = np.zeros(d)
+
+    def observe(self, returns: np.ndarray) -> None:
+        """Widen the range to include ``returns`` (``(d,)`` or ``(n, d)``)."""
+        r = np.atleast_2d(np.asarray(returns, dtype=np.float64))
+        np.minimum(self.lo, r.min(axis=0), out=self.lo)
+        np.maximum(self.hi, r.max(axis=0), out=self.hi)
+
+    @property
+    def span(self) -> np.ndarray:
+        """``max(hi - lo, SPAN_FLOOR)`` per objective."""
+        return np.maximum(self.hi - self.lo, SPAN_FLOOR)
+
+    def __call__(self, returns: np.ndarray) -> np.ndarray:
+        """``(returns - lo) / span``: training returns map into ``[0, 1]^d``."""
+        return (np.asarray(returns, dtype=np.float64) - self.lo) / self.span
+
+    def to_dict(self) -> dict[str, list[float]]:
+        """The statistics as JSON-ready lists."""
+        return {"lo": self.lo.tolist(), "hi": self.hi.tolist()}
+
+
+class UtilityReward(gym.Wrapper):
+    """A vector-reward env seen through one utility function: scalar reward, optional ``z``.
+
+    Reward: ``u(z(G_{t+1})) - u(z(G_t)) + lam · mean(r / span)`` with the normaliser's
+    statistics after observing ``G_{t+1}``. ``info["vector_reward"]`` keeps the env's reward.
+
+    Args:
+        env: a momba or MO-Gymnasium env (reward vector as reward).
+        utility: the policy's utility function.
+        normaliser: the run's shared :class:`ReturnNormaliser`.
+        lam: weight of the scalarised env reward.
+        augment_state: append ``z(G_t)`` to observations.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        utility: UtilityFunction,
+        normaliser: ReturnNormaliser,
+        lam: float,
+        augment_state: bool,
+    ):
+        super().__init__(env)
+        self.utility, self.normaliser = utility, normaliser
+        self.lam, self.augment_state = float(lam), bool(augment_state)
+        self.d = int(env.unwrapped.reward_space.shape[0])
+        self.returns = np.zeros(self.d)
+        self.episodes = 0
+        self.finished_returns: list[np.ndarray] = []
+        if augment_state:
+            space = env.observation_space
+            low = np.concatenate([space.low, np.full(self.d, -np.inf)])
+            high = np.concatenate([space.high, np.full(self.d, np.inf)])
+            self.observation_space = gym.spaces.Box(low, high, dtype=np.float64)
+
+    def _obs(self, obs: np.ndarray) -> np.ndarray:
+        if not self.augment_state:
+            return obs
+        return np.concatenate([np.asarray(obs, np.float64), self.normaliser(self.returns)])
+
+    def reset(self, **kwargs: Any):  # noqa: D102
+        obs, info = self.env.reset(**kwargs)
+        self.returns = np.zeros(self.d)
+        return self._obs(obs), info
+
+    def step(self, action: Any):  # noqa: D102
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        r = np.asarray(reward, dtype=np.float64)
+        before = self.returns
+        self.returns = before + r
+        norm = self.normaliser
+        norm.observe(self.returns)
+        u_after, u_before = self.utility(np.stack([norm(self.returns), norm(before)]))
+        scalar = float(u_after - u_before + self.lam * np.mean(r / norm.span))
+        info = {**info, "vector_reward": r}
+        if terminated or truncated:
+            self.episodes += 1
+            self.finished_returns.append(self.returns.copy())
+        return self._obs(obs), scalar, terminated, truncated, info
+
+
+class _AugmentedBatch:
+    """A momba ``BatchedEnv`` whose observations carry ``z(G_t)`` (statistics frozen)."""
+
+    def __init__(self, batch: Any, normaliser: ReturnNormaliser):
+        self._batch, self._norm = batch, normaliser
+        self._returns = np.zeros((batch.num_envs, batch.reward_dim))
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._batch, name)
+
+    def _obs(self, obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([obs, self._norm(self._returns)], axis=1)
+
+    def reset(self, seeds: Any, indices: Any = None) -> np.ndarray:
+        rows = slice(None) if indices is None else np.asarray(indices)
+        self._returns[rows] = 0.0
+        return self._obs(self._batch.reset(seeds, indices))
+
+    def step(self, actions: np.ndarray, mask: np.ndarray | None = None):
+        obs, rewards, *rest = self._batch.step(actions, mask)
+        self._returns += rewards  # finished rows get 0
+        return (self._obs(obs), rewards, *rest)
+
+
+class _Recorder(Recorder):
+    """momba's baseline recorder; with state augmentation its eval envs append ``z(G_t)``."""
+
+    def __init__(self, *args: Any, normaliser: ReturnNormaliser | None, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self._normaliser = normaliser
+
+    def _batch(self, size: int):
+        batch = super()._batch(size)
+        return batch if self._normaliser is None else _AugmentedBatch(batch, self._normaliser)
+
+
+def population_policy(models: list[Any], episodes: int):
+    """The ``n`` PPO policies as one batched policy: rows ``i*k .. i*k+k-1`` are policy ``i``.
+
+    Each acts with its Gaussian mean (``predict(..., deterministic=True)``, which clips to the
+    action bounds as SB3 does in training). The preference column is ignored.
+    """
+
+    def act(obs: np.ndarray, prefs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        if len(obs) != len(models) * episodes:
+            raise ValueError(
+                f"batch of {len(obs)} rows is invalid; allowed: {len(models)} policies x "
+                f"{episodes} episodes = {len(models) * episodes}"
+            )
+        parts = [
+            m.predict(obs[i * episodes : (i + 1) * episodes], deterministic=True)[0]
+            for i, m in enumerate(models)
+        ]
+        return np.concatenate(parts).astype(np.float64)
+
+    return act
+
+
+def check_settings(ppo: dict[str, Any], loop: dict[str, Any]) -> None:
+    """One-line errors for unusable settings (non-positive sizes, a negative ``lam``).
+
+    Raises:
+        ValueError: ``dpmorl n_steps=0 is invalid; allowed: an integer >= 1`` and the like.
+    """
+    for key in _POSITIVE_INTS:
+        value = {**ppo, **loop}[key]
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"dpmorl {key}={value!r} is invalid; allowed: an integer >= 1")
+    if ppo["batch_size"] < 2:
+        raise ValueError(
+            f"dpmorl batch_size={ppo['batch_size']!r} is invalid; allowed: an integer >= 2"
+        )
+    if not isinstance(loop["lam"], int | float) or loop["lam"] < 0:
+        raise ValueError(f"dpmorl lam={loop['lam']!r} is invalid; allowed: a number >= 0")
+    if not isinstance(loop["augment_state"], bool):
+        raise ValueError(
+            f"dpmorl augment_state={loop['augment_state']!r} is invalid; allowed: true or false"
+        )
+    for key, low in [("utility_hidden", 1), ("utility_batch_size", 1), ("utility_train_steps", 0)]:
+        value = loop[key]
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+            raise ValueError(f"dpmorl {key}={value!r} is invalid; allowed: an integer >= {low}")
+    for key in ("utility_slope", "utility_lr", "utility_lipschitz_max"):
+        value = loop[key]
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+            raise ValueError(f"dpmorl {key}={value!r} is invalid; allowed: a number > 0")
+    if not isinstance(loop["utility_alpha"], int | float) or loop["utility_alpha"] < 0:
+        raise ValueError(
+            f"dpmorl utility_alpha={loop['utility_alpha']!r} is invalid; allowed: a number >= 0"
+        )
+    n, k = loop["num_policies"], loop["num_linear"]
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k <= n:
+        raise ValueError(
+            f"dpmorl num_linear={k!r} is invalid; allowed: an integer in 0 .. num_policies ({n})"
+        )
+
+
+class DPMORLRun:
+    """The utilities, the shared normaliser, and one PPO model per utility, ready to train.
+
+    Building it seeds nothing globally by itself: SB3 seeds Python's, NumPy's and torch's
+    global generators when each model is created (model ``i`` with ``seed + i``), so build and
+    train runs one after the other, never interleaved, to reproduce them.
+
+    Args:
+        config: the run's config (``env_id``, ``seed``).
+        ppo: PPO constructor settings (:data:`DEFAULTS` with overrides).
+        loop: DPMORL settings (:data:`TRAIN_DEFAULTS` with overrides).
+    """
+
+    def __init__(self, config: Config, ppo: dict[str, Any], loop: dict[str, Any]):
+        from stable_baselines3 import PPO
+
+        check_settings(ppo, loop)
+        self.config, self.ppo, self.loop = config, dict(ppo), dict(loop)
+        probe = seeded_env(config.env_id, config.seed)
+        self.d = int(probe.unwrapped.reward_space.shape[0])
+        probe.close()
+        self.utilities = generate_utilities(
+            self.d,
+            loop["num_policies"],
+            loop["num_linear"],
+            config.seed,
+            hidden=loop["utility_hidden"],
+            slope=loop["utility_slope"],
+            train_steps=loop["utility_train_steps"],
+            learning_rate=loop["utility_lr"],
+            batch_size=loop["utility_batch_size"],
+            alpha=loop["utility_alpha"],
+            lipschitz_max=loop["utility_lipschitz_max"],
+        )
+        self.normaliser = ReturnNormaliser(self.d)
+        self.envs: list[UtilityReward] = []
+        self.models: list[Any] = []
+        for i, u in enumerate(self.utilities):
+            env = UtilityReward(
+                seeded_env(config.env_id, config.seed + i),
+                u,
+                self.normaliser,
+                loop["lam"],
+                loop["augment_state"],
+            )
+            self.envs.append(env)
+            self.models.append(
+                PPO("MlpPolicy", env, **ppo, verbose=0, seed=config.seed + i, device="cpu")
+            )
+
+    @property
+    def num_timesteps(self) -> int:
+        """Environment steps trained so far, all policies together."""
+        return int(sum(m.num_timesteps for m in self.models))
+
+    @property
+    def episodes(self) -> int:
+        """Finished training episodes, all policies together."""
+        return int(sum(e.episodes for e in self.envs))
+
+    @property
+    def round_steps(self) -> int:
+        """Environment steps of one round (every policy one PPO iteration)."""
+        return int(self.ppo["n_steps"]) * len(self.models)
+
+    def train_policy(self, i: int) -> dict[str, Any]:
+        """One PPO iteration of policy ``i``: ``n_steps`` steps, then its update.
+
+        Returns:
+            ``{"policy", "step", "episodes", "mean_return"}``: the mean vector return of the
+            episodes the iteration finished (``None`` if none).
+        """
+        env = self.envs[i]
+        env.finished_returns.clear()
+        self.models[i].learn(
+            total_timesteps=int(self.ppo["n_steps"]),
+            reset_num_timesteps=False,
+            progress_bar=False,
+        )
+        done = env.finished_returns
+        return {
+            "policy": i,
+            "step": self.models[i].num_timesteps,
+            "episodes": len(done),
+            "mean_return": np.mean(done, axis=0).round(2).tolist() if done else None,
+        }
+
+    def labels(self) -> np.ndarray:
+        """``(n, d)``: each utility's mean gradient over ``[0, 1]^d`` (sums to 1)."""
+        return np.stack([u.mean_gradient() for u in self.utilities])
+
+    def close(self) -> None:
+        """Close the training envs."""
+        for env in self.envs:
+            env.close()
+
+
+def library_record() -> dict[str, Any]:
+    """Library, versions and class of the PPO implementation, for ``config.json``."""
+    import stable_baselines3
+    import torch
+    from stable_baselines3 import PPO
+
+    return {
+        "library": "stable-baselines3",
+        "library_version": stable_baselines3.__version__,
+        "torch_version": torch.__version__,
+        "class": f"{PPO.__module__}.{PPO.__qualname__}",
+        "policy": "MlpPolicy",
+    }
+
+
+def train(config: Config, out: str | Path | None, *, progress: bool, options: dict[str, Any]):
+    """Train and evaluate DPMORL; see :func:`momba.baselines.train_baseline`."""
+    import json
+
+    from momba.training.files import atomic_write
+    from momba.training.loop import TrainResult
+
+    config = prepare_config(config)
+    ppo, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)
+    check_settings(ppo, loop)
+    rounds = -(-config.steps // (ppo["n_steps"] * loop["num_policies"]))
+    record = {
+        **library_record(),
+        "hyperparameters": ppo,
+        "train": loop,
+        "sources": SOURCES,
+        "overrides": options,
+        "schedule": (
+            "round-robin: each round trains every policy for one PPO iteration of n_steps "
+            "environment steps; the run stops at the first round end at or after steps"
+        ),
+        "steps_per_round": ppo["n_steps"] * loop["num_policies"],
+        "rounds": rounds,
+        "normalisation": (
+            "z = (G - lo) / max(hi - lo, 1e-6); lo, hi: running per-objective min and max of "
+            "the cumulative training returns of all policies (G_0 = 0 included), per step"
+        ),
+        "reward": "u(z(G_{t+1})) - u(z(G_t)) + lam * mean(r / (hi - lo))",
+        "evaluation": (
+            "current (policy, utility) pairs: each policy's Gaussian mean, eval_episodes "
+            "episodes, undiscounted; EUM over eval_prefs preferences"
+        ),
+        "utilities": "utilities.npz and utilities.json in this folder",
+    }
+    folder = create_folder(config, out, record)
+    with offline_session(folder, config.seed):
+        probe = seeded_env(config.env_id, config.seed)
+        d = int(probe.unwrapped.reward_space.shape[0])
+        probe.close()
+        # created first, so that wall_s counts the utility generation as training time
+        recorder = _Recorder(config, folder, d, ppo["gamma"], progress, normaliser=None)
+        t0 = time.perf_counter()
+        try:
+            run = DPMORLRun(config, ppo, loop)
+        except BaseException:
+            recorder.close()
+            raise
+        generation_s = time.perf_counter() - t0
+        if folder is not None:
+            info = {"seed": config.seed, "seconds": round(generation_s, 3), **loop}
+            save_utilities(folder.path, run.utilities, info)
+        print(f"dpmorl: {len(run.utilities)} utility functions in {generation_s:.1f} s")
+        if loop["augment_state"]:
+            recorder._normaliser = run.normaliser
+        k = config.eval_episodes
+        act = population_policy(run.models, k)
+        labels = run.labels()
+
+        def evaluate() -> None:
+            recorder.evaluate_population(run.num_timesteps, run.episodes, act, labels)
+            if folder is not None:
+                stats = {"step": run.num_timesteps, **run.normaliser.to_dict()}
+                atomic_write(folder.path / "normaliser.json", json.dumps(stats).encode())
+
+        try:
+            if config.eval_at_start:
+                evaluate()
+            next_eval = config.eval_every
+            while run.num_timesteps < config.steps:
+                for i in range(len(run.models)):
+                    info = run.train_policy(i)
+                    recorder.tick(run.num_timesteps)
+                    print(f"step {run.num_timesteps}: {json.dumps(info)}")
+                total = run.num_timesteps
+                if total >= next_eval or total >= config.steps:
+                    evaluate()
+                    next_eval = (total // config.eval_every + 1) * config.eval_every
+            if recorder.last_step() != run.num_timesteps:
+                evaluate()
+        finally:
+            recorder.close()
+            run.close()
+    per_policy = count_params(run.models[0].policy)
+    return TrainResult(
+        config,
+        recorder.rows,
+        recorder.front,
+        {
+            "per_policy": per_policy,
+            "policies": len(run.models),
+            "total": per_policy * len(run.models),
+        },
+        folder.path if folder else None,
+    )

@@ -123,6 +123,7 @@ def test_same_seed_same_utilities_and_reload(tmp_path):
     z = np.random.default_rng(0).uniform(size=(100, 3))
     for ua, ub in zip(a, b, strict=True):
         np.testing.assert_array_equal(ua(z), ub(z))
+        assert np.all(ua(z + np.array([0.0, 0.0, 1e-3])) > ua(z))  # 3 objectives: increasing too
     assert not np.allclose(a[-1](z), c[-1](z))
     save_utilities(tmp_path, a, {"seed": 7})
     back = load_utilities(tmp_path)
@@ -206,6 +207,7 @@ def test_utility_reward_telescopes_and_augments(default_utilities):
         ({"num_policies": -1}, "dpmorl num_policies=-1 is invalid"),
         ({"num_linear": 11}, "dpmorl num_linear=11 is invalid; allowed: an integer in 0 .. "),
         ({"lam": -0.1}, "dpmorl lam=-0.1 is invalid"),
+        ({"learning_rate": lambda p: 3e-4 * p}, "dpmorl learning_rate=.* allowed: a constant"),
     ],
 )
 def test_bad_settings_are_one_line_errors(tmp_path, options, message):

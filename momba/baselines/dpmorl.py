@@ -285,6 +285,12 @@ def check_settings(ppo: dict[str, Any], loop: dict[str, Any]) -> None:
         value = {**ppo, **loop}[key]
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
             raise ValueError(f"dpmorl {key}={value!r} is invalid; allowed: an integer >= 1")
+    for key in ("learning_rate", "clip_range"):
+        if callable(ppo[key]):
+            raise ValueError(
+                f"dpmorl {key}={ppo[key]!r} is invalid; allowed: a constant number (a schedule "
+                "would restart at every PPO iteration of the round-robin)"
+            )
     if ppo["batch_size"] < 2:
         raise ValueError(
             f"dpmorl batch_size={ppo['batch_size']!r} is invalid; allowed: an integer >= 2"
@@ -317,9 +323,9 @@ def check_settings(ppo: dict[str, Any], loop: dict[str, Any]) -> None:
 class DPMORLRun:
     """The utilities, the shared normaliser, and one PPO model per utility, ready to train.
 
-    Building it seeds nothing globally by itself: SB3 seeds Python's, NumPy's and torch's
-    global generators when each model is created (model ``i`` with ``seed + i``), so build and
-    train runs one after the other, never interleaved, to reproduce them.
+    SB3 seeds Python's, NumPy's and torch's global generators when it creates each model
+    (model ``i`` with ``seed + i``) and draws from them while training, so build and train
+    runs one after the other, never interleaved, to reproduce them.
 
     Args:
         config: the run's config (``env_id``, ``seed``).

@@ -392,6 +392,31 @@ def _connect(address: str | None) -> bool:
     return True
 
 
+def trial_slots(cluster: dict[str, float], resources: dict[str, float]) -> int | None:
+    """How many trials Ray can run at once: the cluster's CPUs (GPUs) over one trial's.
+
+    Args:
+        cluster: ``ray.cluster_resources()`` (``"CPU"``, ``"GPU"``, ...).
+        resources: one trial's ``num_cpus`` and ``num_gpus``.
+
+    Returns:
+        The number of trials running at the same time, at least 1 (Ray queues the rest), or
+        ``None`` when a trial asks for no CPU and no GPU (no limit).
+    """
+    limits = [
+        int(cluster.get(name, 0.0) // need + 1e-9)
+        for key, name in (("num_cpus", "CPU"), ("num_gpus", "GPU"))
+        if (need := float(resources.get(key, 0.0))) > 0
+    ]
+    return max(1, min(limits)) if limits else None
+
+
+def running_and_queued(submitted: int, slots: int | None) -> tuple[int, int]:
+    """Of ``submitted`` unfinished trials, how many run and how many wait for a slot."""
+    running = submitted if slots is None else min(submitted, slots)
+    return running, submitted - running
+
+
 def _error_line(error: BaseException, retries: int) -> tuple[str, str | None]:
     """The one-line message and the traceback (if any) of a failed trial's error."""
     import ray
@@ -453,6 +478,7 @@ def execute(
             retry_exceptions=False,
         )(run_trial)
         inflight: dict[Any, TrialOutcome] = {}
+        slots = trial_slots(ray.cluster_resources(), sweep.resources)
         bar = tqdm(
             total=len(outcomes),
             initial=len(outcomes) - len(todo),
@@ -471,6 +497,9 @@ def execute(
                     inflight[ref] = o
                     o.status = "queued"
                 status.write()
+                failed = sum(o.status == "failed" for o in outcomes)
+                running, queued = running_and_queued(len(inflight), slots)
+                bar.set_postfix(running=running, queued=queued, failed=failed)
                 ready, _ = ray.wait(list(inflight), num_returns=1)
                 for ref in ready:
                     o = inflight.pop(ref)
@@ -483,8 +512,9 @@ def execute(
                         o.status, o.action = "finished", info["action"]
                         o.seconds, o.final = round(info["seconds"], 3), info["final"]
                     bar.update(1)
-                failed = sum(o.status == "failed" for o in outcomes)
-                bar.set_postfix(running=len(inflight), failed=failed)
+                    running, queued = running_and_queued(len(inflight), slots)
+                    failed = sum(o.status == "failed" for o in outcomes)
+                    bar.set_postfix(running=running, queued=queued, failed=failed)
         except KeyboardInterrupt:
             for ref, o in inflight.items():
                 with contextlib.suppress(Exception):

@@ -70,7 +70,11 @@ class AgentConfig:
         alpha_lr: Adam learning rate of ``log α``.
         alpha_init: initial entropy temperature ``α₀``.
         autotune_alpha: learn ``α`` toward the target entropy; else keep ``α₀``.
-        target_entropy: target entropy; ``None`` means ``-|A|``.
+        target_entropy: target entropy in nats; ``None`` means
+            ``target_entropy_per_action · |A|``.
+        target_entropy_per_action: the target entropy per action dimension used when
+            ``target_entropy`` is ``None``: ``-1`` is SAC's and the paper's ``-|A|``,
+            ``-0.5`` SimbaV2's ``-|A|/2``.
         batch_size: transitions per gradient update.
         utd: gradient updates per environment step (run inside one jit).
         preference_sampling: draw ω once per ``episode`` or at every ``step``.
@@ -100,6 +104,7 @@ class AgentConfig:
     alpha_init: float = 0.2
     autotune_alpha: bool = True
     target_entropy: float | None = None
+    target_entropy_per_action: float = -1.0
     batch_size: int = 256
     utd: int = 1
     preference_sampling: PreferenceSampling = "episode"
@@ -116,7 +121,9 @@ class Config:
         buffer_size: replay capacity in transitions.
         learning_starts: uniform-random steps before the first update.
         eval_every: evaluate every this many environment steps (and always at the end).
-        eval_prefs: evaluation preferences (SPEC §4: 100).
+        eval_prefs: evaluation preferences (SPEC §4: 100); at least ``max(2, d)`` for a task
+            with ``d`` objectives (:func:`momba.evaluation.min_preferences`: two points make
+            the least front, and for ``d >= 3`` the set holds the ``d`` simplex corners).
         eval_episodes: episodes per evaluation preference (SPEC §4: 5).
         checkpoint_every: write a checkpoint every this many steps (and at the end).
         eval_at_start: also evaluate the untrained policy at step 0.
@@ -154,7 +161,6 @@ class Config:
             "steps": self.steps,
             "buffer_size": self.buffer_size,
             "eval_every": self.eval_every,
-            "eval_prefs": self.eval_prefs,
             "eval_episodes": self.eval_episodes,
             "checkpoint_every": self.checkpoint_every,
             "agent.batch_size": self.agent.batch_size,
@@ -168,6 +174,7 @@ class Config:
             if value <= 0:
                 raise ValueError(f"{key}={value!r} is invalid; allowed: an integer > 0")
         for key, value in {
+            "seed": self.seed,
             "learning_starts": self.learning_starts,
             "agent.actor.blocks": self.agent.actor.blocks,
             "agent.critic.blocks": self.agent.critic.blocks,
@@ -191,8 +198,11 @@ class Config:
             raise ValueError(
                 f"label={self.label!r} is invalid; allowed: a non-empty name without slashes"
             )
-        if self.eval_prefs < 2:
-            raise ValueError(f"eval_prefs={self.eval_prefs} is invalid; allowed: an integer >= 2")
+        if self.eval_prefs < 2:  # the env's number of objectives d is checked where d is known
+            raise ValueError(
+                f"eval_prefs={self.eval_prefs} is invalid; allowed: an integer >= 2 (and >= the "
+                "env's number of objectives)"
+            )
         return self
 
 

@@ -107,12 +107,50 @@ def train_baseline(
     """
     _check_algo(config.algo)
     config.validate()
-    require_extra(config.algo)
-    from momba.envs import validate_env_id
+    from momba.envs import num_objectives, validate_env_id
+    from momba.evaluation.preferences import check_num_preferences
+    from momba.training.run_folder import RunFolder
 
+    if out is not None:  # checked before the library loads or anything is written
+        RunFolder(out).check_new(config.to_dict())
     validate_env_id(config.env_id)
+    check_num_preferences(
+        config.eval_prefs, num_objectives(config.env_id), "eval_prefs", config.env_id
+    )
+    require_extra(config.algo)
     module = importlib.import_module(f"momba.baselines.{config.algo.replace('-', '_')}")
-    return module.train(config, out, progress=progress, options=dict(options or {}))
+    existed = out is not None and Path(out).is_dir()  # then empty (check_new)
+    try:
+        return module.train(config, out, progress=progress, options=dict(options or {}))
+    except Exception:
+        if out is not None:
+            _remove_failed_start(Path(out), keep_folder=existed)
+        raise
+
+
+def _remove_failed_start(out: Path, keep_folder: bool) -> None:
+    """Delete what a baseline start wrote when it failed before its first evaluation.
+
+    Such a folder holds only ``config.json``, ``baseline.log`` and an empty ``fronts/``: it can
+    be neither resumed (baselines keep no checkpoint) nor reused (it is not empty). A folder
+    with an evaluated front is kept (its results are real).
+
+    Args:
+        out: the run folder.
+        keep_folder: the folder existed (empty) before the start: empty it, keep it.
+    """
+    import shutil
+
+    if not out.is_dir() or any(out.glob("fronts/step_*.npz")):
+        return
+    if not keep_folder:
+        shutil.rmtree(out, ignore_errors=True)
+        return
+    for child in out.iterdir():
+        if child.is_dir() and not child.is_symlink():
+            shutil.rmtree(child, ignore_errors=True)
+        else:
+            child.unlink(missing_ok=True)
 
 
 def resume_baseline(run_dir: str | Path) -> TrainResult:

@@ -159,7 +159,12 @@ class Recorder:
         seconds = time.perf_counter() - self._interval_start
         sps = (step - self._interval_step) / seconds if step > self._interval_step else 0.0
         t0 = time.perf_counter()
-        front = run()
+        desc = f"{self.config.algo} {self.config.env_id}"  # as the bar was made
+        self.bar.set_description_str(f"{desc} evaluating")  # the bar's status meanwhile
+        try:
+            front = run()
+        finally:
+            self.bar.set_description_str(desc, refresh=False)
         eval_s = time.perf_counter() - t0
         if eum_preferences is None:
             metrics = front.metrics()

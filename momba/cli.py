@@ -457,9 +457,11 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("presets", help="list the named configs")
     _params_parser(sub)
     from momba import experiments, report
+    from momba.deploy import cli as deploy
 
     experiments.add_parser(sub)
     report.add_parser(sub)
+    deploy.add_parsers(sub)  # pick, play, export
     args = parser.parse_args(argv)
     commands = {
         "train": _cmd_train,
@@ -468,6 +470,7 @@ def main(argv: list[str] | None = None) -> int:
         "params": _cmd_params,
         "report": report.run,
         "sweep": experiments.run,
+        **deploy.COMMANDS,
     }
     try:
         return commands[args.command](args)

@@ -20,6 +20,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from momba.deploy.html import report_fronts_html
 from momba.report import figures, stats
 from momba.report.collect import collect
 from momba.report.tables import METRICS, NORM_PRESETS, Analysis, analyse
@@ -188,7 +189,7 @@ def _check_out(out: Path) -> None:
 
 
 def _clean_out(out: Path) -> None:
-    for sub, suffixes in (("figures", (".png", ".pdf")), ("tables", (".csv",))):
+    for sub, suffixes in (("figures", (".png", ".pdf", ".html")), ("tables", (".csv",))):
         folder = out / sub
         if folder.is_dir():
             for f in folder.iterdir():
@@ -205,6 +206,9 @@ def _figure_links(paths: list[Path], out: Path, alt: str) -> str:
     text = f"![{alt}]({_rel(png[0], out)})"
     if pdf:
         text += f"\n\n[{alt} (PDF)]({_rel(pdf[0], out)})"
+    html = [p for p in paths if p.suffix == ".html"]
+    if html:  # plotly page: hover a point for its preference, mean and std
+        text += f"\n\n[{alt} (interactive)]({_rel(html[0], out)})"
     return text
 
 
@@ -243,6 +247,8 @@ def write_report(
     for env in collection.env_ids:
         figs[f"curves/{env}"] = figures.plot_curves(analysis, env, fig_dir / f"curves_{_slug(env)}")
         figs[f"fronts/{env}"] = figures.plot_fronts(analysis, env, fig_dir / f"fronts_{_slug(env)}")
+        page = report_fronts_html(analysis, env, fig_dir / f"fronts_{_slug(env)}.html")
+        figs[f"fronts/{env}"] += [page] if page is not None else []
     if any(analysis.aggregate[m] for m in METRICS):
         figs["aggregate"] = figures.plot_aggregate(analysis, fig_dir / "aggregate")
     if analysis.norm_ablation is not None:

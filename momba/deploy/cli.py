@@ -1,0 +1,166 @@
+"""The ``momba pick``, ``momba play`` and ``momba export`` subcommands.
+
+``momba/cli.py`` registers them with :func:`add_parsers` and dispatches through
+:data:`COMMANDS`. Nothing heavy is imported until a command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _size(text: str) -> tuple[int, int]:
+    width, sep, height = text.lower().partition("x")
+    if not sep or not width.isdigit() or not height.isdigit():
+        raise argparse.ArgumentTypeError(f"--size {text!r} is invalid; allowed: WIDTHxHEIGHT")
+    return int(width), int(height)
+
+
+def add_parsers(sub) -> None:
+    """Register ``pick``, ``play`` and ``export`` on ``sub`` (from ``add_subparsers``)."""
+    p = sub.add_parser(
+        "pick",
+        help="choose a point of a run's last evaluated front",
+        description="Choose one point of the run's last evaluated front, by the weights of a "
+        "linear utility (the point maximising w.J) or by maximising one objective subject to "
+        "lower bounds on others, and print its preference and mean +- std vector return. "
+        "Objectives are named as in the task (e.g. forward, energy) or by index.",
+    )
+    p.add_argument("run_dir", type=Path, metavar="RUN")
+    rule = p.add_mutually_exclusive_group(required=True)
+    rule.add_argument("--weights", metavar="W", help="utility weights, e.g. 0.3,0.7")
+    rule.add_argument("--maximize", metavar="OBJ", help="objective to maximise (name or index)")
+    p.add_argument(
+        "--at-least",
+        action="append",
+        default=[],
+        metavar="OBJ=VALUE",
+        help="lower bound on an objective's mean return (with --maximize; repeatable)",
+    )
+    p.add_argument("--json", action="store_true", help="print the choice as JSON")
+    p.add_argument("--html", type=Path, metavar="OUT.html", help="write the interactive front")
+
+    p = sub.add_parser(
+        "play",
+        help="run a trained policy for a preference; print returns, record a video",
+        description="Run the deterministic policy of RUN conditioned on a preference and "
+        "print each episode's vector return; --video records the episodes offscreen (MP4, or "
+        "GIF for a .gif path or without imageio-ffmpeg).",
+    )
+    p.add_argument("run_dir", type=Path, metavar="RUN")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--pref", metavar="W", help="preference, e.g. 0.3,0.7")
+    which.add_argument(
+        "--along-front",
+        type=int,
+        metavar="K",
+        help="play K preferences spread over the simplex, one after another",
+    )
+    p.add_argument("--episodes", type=int, default=3, help="episodes per preference (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="episode e is reset with seed + e")
+    p.add_argument("--video", type=Path, metavar="OUT.mp4", help="record to an .mp4 or .gif")
+    p.add_argument(
+        "--size", type=_size, default=(480, 480), metavar="WxH", help="frame size (480x480)"
+    )
+    p.add_argument("--max-steps", type=int, default=None, help="cut episodes after N steps")
+    p.add_argument("--step", type=int, default=None, help="checkpoint step (default latest)")
+
+    p = sub.add_parser(
+        "export",
+        help="write a run's deterministic policy as an ONNX model",
+        description="Export the deterministic actor (observation normalisation, actor, tanh, "
+        "rescaling to the action bounds) to ONNX: inputs obs (B, obs_dim) and preference "
+        "(B, d) float32, output action (B, |A|). The file is checked against Policy.act in "
+        "onnxruntime on random inputs.",
+    )
+    p.add_argument("run_dir", type=Path, metavar="RUN")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.onnx")
+    p.add_argument("--samples", type=int, default=1000, help="random inputs checked (1000)")
+    p.add_argument("--step", type=int, default=None, help="checkpoint step (default latest)")
+
+
+def _run_objectives(run_dir: Path) -> tuple[str, tuple[str, ...], int]:
+    """``(env_id, objective names, d)`` of a run folder of any algo (no JAX)."""
+    from momba.policy import objective_names, read_front
+    from momba.training.run_folder import RunFolder
+
+    folder = RunFolder(run_dir)
+    if not folder.config_path.is_file():
+        seeds = sorted(run_dir.glob("seed_*/config.json"))
+        hint = f" (it holds seed runs, e.g. {seeds[0].parent})" if seeds else ""
+        raise ValueError(
+            f"{run_dir} is not a momba run folder (no config.json); allowed: a folder written "
+            f"by momba train{hint}"
+        )
+    env_id = folder.read_config().get("env_id", "")
+    d = read_front(run_dir).returns.shape[1]
+    return env_id, objective_names(env_id, d), d
+
+
+def cmd_pick(args: argparse.Namespace) -> int:
+    """``momba pick``."""
+    from momba.deploy.pick import pick
+    from momba.policy import read_front
+
+    env_id, names, _ = _run_objectives(args.run_dir)
+    front = read_front(args.run_dir, names)
+    choice = pick(front, weights=args.weights, maximize=args.maximize, at_least=args.at_least)
+    if args.html is not None:
+        from momba.deploy.html import write_front_html
+
+        title = f"{env_id}: {args.run_dir} (step {front.step})"
+        write_front_html(
+            args.html, front.preferences, front.returns, front.std, names, title, choice.index
+        )
+        print(f"wrote {args.html}", file=sys.stderr)
+    print(choice.to_json() if args.json else choice.table())
+    return 0
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    """``momba play``."""
+    from momba.deploy.pick import parse_weights
+    from momba.deploy.play import along_front, describe, play
+    from momba.policy import load_policy
+
+    policy = load_policy(args.run_dir, step=args.step)
+    if args.along_front is not None:
+        prefs = along_front(policy.reward_dim, args.along_front)
+    else:
+        prefs = parse_weights(args.pref, policy.reward_dim)[None, :]
+    episodes = play(
+        policy,
+        prefs,
+        episodes=args.episodes,
+        seed=args.seed,
+        video=args.video,
+        size=args.size,
+        max_steps=args.max_steps,
+        on_episode=lambda ep: print(describe(ep, policy.objectives), flush=True),
+    )
+    if args.video is not None:
+        frames = sum(e.frames for e in episodes)
+        print(f"video: {args.video} ({frames} frames, {args.size[0]}x{args.size[1]})")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``momba export``."""
+    from momba.deploy.export import export_onnx
+    from momba.policy import load_policy
+
+    policy = load_policy(args.run_dir, step=args.step)
+    check = export_onnx(policy, args.out, samples=args.samples)
+    print(
+        f"wrote {check.path}: obs (B, {policy.obs_dim}) float32, preference "
+        f"(B, {policy.reward_dim}) float32 -> action (B, {policy.action_dim}); max |onnx - "
+        f"Policy.act| over {check.samples} random inputs: {check.max_abs_diff:.3g} "
+        f"(allowed {check.tolerance:g})"
+    )
+    return 0
+
+
+#: Subcommand name -> handler.
+COMMANDS = {"pick": cmd_pick, "play": cmd_play, "export": cmd_export}

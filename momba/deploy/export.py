@@ -1,0 +1,145 @@
+"""The deterministic actor as an ONNX model (``momba export``).
+
+The model computes exactly :meth:`momba.agent.Agent.act` with the run's
+parameters baked in as constants: observation normalisation with the frozen
+running statistics, the actor on ``[x̂, ω]``, ``tanh`` of the mean, and the
+rescaling to the env's action bounds.
+
+* inputs: ``obs`` ``(B, obs_dim)`` float32 and ``preference`` ``(B, d)`` float32;
+* output: ``action`` ``(B, |A|)`` float32; ``B`` is a dynamic dimension.
+
+The exporter is jax2onnx (maintained, converts JAX's primitives directly, no
+TensorFlow or PyTorch in between). The function is first traced to a jaxpr with
+a symbolic batch dimension and jax2onnx converts that jaxpr's primitives; this
+sidesteps jax2onnx's ``jnp.full`` handler, which needs a constant shape (the
+SimbaV2 embedder appends a constant column of the batch's length). After
+export the model runs in onnxruntime on random inputs and is compared with
+:meth:`momba.policy.Policy.act`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from momba.deploy.extras import require
+from momba.policy import Policy
+
+#: ONNX opset of the exported model (onnxruntime >= 1.14 runs it).
+OPSET = 17
+#: Largest allowed max-abs difference between onnxruntime and ``Policy.act``.
+TOLERANCE = 1e-5
+
+
+@dataclasses.dataclass(frozen=True)
+class ExportCheck:
+    """The comparison done at export.
+
+    Attributes:
+        path: the ONNX file.
+        samples: number of random ``(obs, preference)`` inputs compared.
+        max_abs_diff: largest ``|onnx - Policy.act|`` over all inputs and action entries.
+        tolerance: the bound it must stay under.
+    """
+
+    path: Path
+    samples: int
+    max_abs_diff: float
+    tolerance: float
+
+
+def onnx_model(policy: Policy):
+    """The ``onnx.ModelProto`` of ``policy``'s deterministic actor (see the module docstring)."""
+    require("onnx", "deploy", "momba export")
+    require("onnxruntime", "deploy", "momba export")
+    require("jax2onnx", "deploy", "momba export")
+    import jax
+    import jax.numpy as jnp
+    from jax2onnx import to_onnx
+
+    agent, state = policy.agent, policy.state
+    (batch,) = jax.export.symbolic_shape("B")
+    specs = [
+        jax.ShapeDtypeStruct((batch, policy.obs_dim), jnp.float32),
+        jax.ShapeDtypeStruct((batch, policy.reward_dim), jnp.float32),
+    ]
+    closed = jax.make_jaxpr(lambda obs, pref: agent.act(state, obs, pref))(*specs)
+
+    def act(obs, pref):
+        return jax.core.eval_jaxpr(closed.jaxpr, closed.consts, obs, pref)[0]
+
+    model = to_onnx(
+        act,
+        specs,
+        model_name="momba_policy",
+        opset=OPSET,
+        input_names=["obs", "preference"],
+        output_names=["action"],
+    )
+    model.doc_string = (
+        f"momba deterministic policy: {policy.env_id}, step {policy.step}, objectives "
+        f"{', '.join(policy.objectives)}; inputs obs (B, {policy.obs_dim}) and preference "
+        f"(B, {policy.reward_dim}) float32 (preference on the simplex); output action "
+        f"(B, {policy.action_dim}) in the env's bounds"
+    )
+    return model
+
+
+def random_inputs(policy: Policy, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` random observations and Dirichlet(1) preferences, float32.
+
+    Observations are drawn around the run's running mean with three times its
+    standard deviation (so normalisation and the tanh's saturation are both exercised).
+    """
+    rng = np.random.default_rng(seed)
+    stats = policy.state.obs_stats
+    mean, std = np.asarray(stats.mean), np.sqrt(np.asarray(stats.var))
+    obs = mean + 3.0 * std * rng.standard_normal((n, policy.obs_dim))
+    prefs = rng.dirichlet(np.ones(policy.reward_dim), size=n)
+    return obs.astype(np.float32), prefs.astype(np.float32)
+
+
+def run_onnx(path: str | Path, obs: np.ndarray, preference: np.ndarray) -> np.ndarray:
+    """The actions of the ONNX model at ``path`` in onnxruntime (CPU)."""
+    ort = require("onnxruntime", "deploy", "running an exported policy")
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    feeds = {"obs": np.asarray(obs, np.float32), "preference": np.asarray(preference, np.float32)}
+    return session.run(["action"], feeds)[0]
+
+
+def export_onnx(policy: Policy, out: str | Path, samples: int = 1000, seed: int = 0) -> ExportCheck:
+    """Write ``policy``'s deterministic actor to ``out`` and check it in onnxruntime.
+
+    Args:
+        policy: from :func:`momba.load_policy`.
+        out: the ``.onnx`` file to write (parents created).
+        samples: random inputs compared with :meth:`Policy.act` (``>= 1``).
+        seed: seed of those inputs.
+
+    Returns:
+        An :class:`ExportCheck` with the largest difference.
+
+    Raises:
+        ValueError: one line, for a missing ``deploy`` extra or a difference above
+            :data:`TOLERANCE` (the file is then removed).
+    """
+    if not isinstance(samples, int) or samples < 1:
+        raise ValueError(f"samples={samples!r} is invalid; allowed: an integer >= 1")
+    model = onnx_model(policy)  # names the deploy extra if it is missing
+    import onnx
+
+    onnx.checker.check_model(model)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_bytes(model.SerializeToString())
+    obs, prefs = random_inputs(policy, samples, seed)
+    diff = float(np.max(np.abs(run_onnx(out, obs, prefs) - policy.act(obs, prefs))))
+    if not diff <= TOLERANCE:
+        out.unlink()
+        raise ValueError(
+            f"the exported model differs from Policy.act by {diff:.3g} on {samples} random "
+            f"inputs; allowed: at most {TOLERANCE:g} (nothing written)"
+        )
+    return ExportCheck(out, samples, diff, TOLERANCE)

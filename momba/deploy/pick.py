@@ -1,0 +1,199 @@
+"""Choosing one point of a run's last evaluated front (``momba pick``).
+
+Two rules, both over the stored evaluation (``fronts/step_*.npz``; nothing is re-run):
+
+* **weights** ``w``: the point with the largest linear utility ``wᵀ J`` of its mean
+  vector return ``J`` (the best trade-off under that utility among the evaluated ones);
+* **maximize** objective ``i`` subject to ``J_j >= v_j`` for each ``--at-least j=v``.
+
+Ties go to the first point in the front's order. The chosen point's *preference*
+is the one to condition the policy on (``momba play --pref``, ``Policy.act``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from momba.policy import Front, check_preferences
+
+
+@dataclasses.dataclass(frozen=True)
+class Choice:
+    """The chosen point of a front.
+
+    Attributes:
+        index: row of the front.
+        preference: ``(d,)`` preference the policy was evaluated with there.
+        mean: ``(d,)`` mean vector return.
+        std: ``(d,)`` standard deviation over the evaluation episodes.
+        objectives: the ``d`` objective names.
+        rule: how it was chosen (``{"weights": [...]}`` or ``{"maximize": name,
+            "at_least": {name: value}}``).
+        utility: ``wᵀ mean`` for the weights rule, else ``None``.
+        step: environment step of the evaluation.
+        episodes: evaluation episodes per preference.
+    """
+
+    index: int
+    preference: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    objectives: tuple[str, ...]
+    rule: dict[str, Any]
+    utility: float | None
+    step: int
+    episodes: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready record (what ``momba pick --json`` prints)."""
+        return {
+            "step": self.step,
+            "index": self.index,
+            "preference": [float(x) for x in self.preference],
+            "objectives": list(self.objectives),
+            "mean": [float(x) for x in self.mean],
+            "std": [float(x) for x in self.std],
+            "episodes": self.episodes,
+            "rule": self.rule,
+            "utility": self.utility,
+        }
+
+    def to_json(self) -> str:
+        """:meth:`to_dict` as one line of JSON."""
+        return json.dumps(self.to_dict())
+
+    def table(self) -> str:
+        """The chosen preference and the point's mean ± std per objective, as text."""
+        pref = ", ".join(f"{x:.4g}" for x in self.preference)
+        lines = [f"preference: {pref}   (front point {self.index}, step {self.step})"]
+        if self.utility is not None:
+            lines[0] += f"   utility {self.utility:.6g}"
+        width = max(9, *(len(n) for n in self.objectives))
+        lines.append(f"{'objective':<{width}}  {'mean':>12}  {'std':>10}")
+        for name, m, s in zip(self.objectives, self.mean, self.std, strict=True):
+            lines.append(f"{name:<{width}}  {m:>12.6g}  {s:>10.4g}")
+        lines.append(f"(mean ± std over {self.episodes} evaluation episode(s) per preference)")
+        return "\n".join(lines)
+
+
+def objective_index(name: str | int, objectives: Sequence[str]) -> int:
+    """An objective given by name or by index (``"forward"``, ``"1"`` or ``1``).
+
+    Raises:
+        ValueError: one line listing the allowed names and indices.
+    """
+    names = list(objectives)
+    text = str(name).strip()
+    if text in names:
+        return names.index(text)
+    if text.lstrip("-").isdigit() and 0 <= int(text) < len(names):
+        return int(text)
+    allowed = f"{', '.join(names)} or an index 0..{len(names) - 1}"
+    raise ValueError(f"objective {text!r} is unknown; allowed: {allowed}")
+
+
+def parse_weights(text: str | Sequence[float], d: int) -> np.ndarray:
+    """``"0.3,0.7"`` (or a sequence) as a ``(d,)`` preference on the simplex."""
+    if isinstance(text, str):
+        try:
+            values = [float(x) for x in text.split(",") if x.strip()]
+        except ValueError:
+            raise ValueError(
+                f"weights {text!r} are invalid; allowed: {d} comma-separated numbers, e.g. "
+                + ",".join([f"{1 / d:.3g}"] * d)
+            ) from None
+    else:
+        values = [float(x) for x in text]
+    return check_preferences(values, d, atol=1e-6, dtype=np.float64)[0]
+
+
+def parse_constraint(text: str, objectives: Sequence[str]) -> tuple[int, float]:
+    """``"energy=-40"`` as ``(objective index, lower bound)``."""
+    name, sep, value = str(text).partition("=")
+    try:
+        bound = float(value)
+    except ValueError:
+        bound = None
+    if not sep or bound is None or not np.isfinite(bound):
+        raise ValueError(f"--at-least {text!r} is invalid; allowed: OBJ=VALUE, e.g. forward=100")
+    return objective_index(name, objectives), bound
+
+
+def pick(
+    front: Front,
+    weights: str | Sequence[float] | None = None,
+    maximize: str | int | None = None,
+    at_least: Sequence[str] | Sequence[tuple[str | int, float]] = (),
+) -> Choice:
+    """Choose a point of ``front`` by ``weights`` or by ``maximize`` under ``at_least``.
+
+    Args:
+        front: the run's front (:meth:`momba.policy.Policy.front` or
+            :func:`momba.policy.read_front`).
+        weights: utility weights on the simplex (``"0.3,0.7"`` or a sequence).
+        maximize: an objective name or index.
+        at_least: lower bounds on mean returns, ``"name=value"`` strings or
+            ``(objective, value)`` pairs; only with ``maximize``.
+
+    Returns:
+        The :class:`Choice`.
+
+    Raises:
+        ValueError: one line, for a bad rule, an unknown objective, or constraints no
+            point satisfies (naming the best value reachable).
+    """
+    names = tuple(front.objectives)
+    d = len(names)
+    returns = np.asarray(front.returns, np.float64)
+    finite = np.isfinite(returns).all(axis=1)
+    if not finite.any():
+        raise ValueError("the front has no finite returns; nothing to pick")
+    if (weights is None) == (maximize is None):
+        raise ValueError("give exactly one of weights (--weights) or maximize (--maximize)")
+    if weights is not None and at_least:
+        raise ValueError("--at-least is for --maximize; allowed: --weights alone")
+    utility = None
+    if weights is not None:
+        w = parse_weights(weights, d)
+        scores = np.where(finite, returns @ w, -np.inf)
+        index = int(np.argmax(scores))
+        utility = float(scores[index])
+        rule: dict[str, Any] = {"weights": [float(x) for x in w]}
+    else:
+        target = objective_index(maximize, names)
+        bounds = [
+            parse_constraint(c, names)
+            if isinstance(c, str)
+            else (objective_index(c[0], names), float(c[1]))
+            for c in at_least
+        ]
+        ok = finite.copy()
+        for j, bound in bounds:
+            now = ok & (returns[:, j] >= bound)
+            if not now.any():
+                best = float(returns[ok, j].max())
+                given = " given the earlier constraints" if len(bounds) > 1 else ""
+                raise ValueError(
+                    f"--at-least {names[j]}={bound:g} is unsatisfiable; the best {names[j]} "
+                    f"reachable on this front{given} is {best:.6g}"
+                )
+            ok = now
+        index = int(np.argmax(np.where(ok, returns[:, target], -np.inf)))
+        rule = {"maximize": names[target], "at_least": {names[j]: b for j, b in bounds}}
+    std = np.asarray(front.episode_returns, np.float64).std(axis=1)
+    return Choice(
+        index=index,
+        preference=np.asarray(front.preferences[index], np.float64),
+        mean=returns[index],
+        std=std[index],
+        objectives=names,
+        rule=rule,
+        utility=utility,
+        step=int(front.step),
+        episodes=int(np.shape(front.episode_returns)[1]),
+    )

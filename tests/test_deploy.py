@@ -1,0 +1,235 @@
+"""momba pick / play / export and the interactive front, on the shared trained run."""
+
+import json
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from momba.cli import main
+from momba.deploy.html import front_html
+from momba.deploy.pick import pick
+from momba.policy import load_policy, read_front
+
+
+def _stored_front(run_dir):
+    files = sorted((run_dir / "fronts").glob("step_*.npz"))
+    with np.load(files[-1]) as data:
+        return {k: data[k] for k in data.files}
+
+
+# ------------------------------------------------------------------------------------ pick
+def test_pick_by_weights_is_the_argmax_of_the_utility(trained_run, capsys):
+    raw = _stored_front(trained_run)
+    w = np.array([0.3, 0.7])
+    by_hand = int(np.argmax(raw["returns"] @ w))
+    assert main(["pick", str(trained_run), "--weights", "0.3,0.7", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["index"] == by_hand
+    np.testing.assert_allclose(out["preference"], raw["preferences"][by_hand])
+    np.testing.assert_allclose(out["mean"], raw["returns"][by_hand])
+    np.testing.assert_allclose(out["std"], raw["episode_returns"][by_hand].std(axis=0))
+    assert out["utility"] == pytest.approx(float(raw["returns"][by_hand] @ w))
+    assert out["objectives"] == ["forward", "jump"] and out["step"] == 120
+    # every other weighting of the simplex, too
+    front = read_front(trained_run, ("forward", "jump"))
+    for a in np.linspace(0, 1, 11):
+        u = np.array([a, 1 - a])
+        assert pick(front, weights=u).index == int(np.argmax(raw["returns"] @ u))
+
+
+def test_pick_maximize_under_constraints(trained_run, capsys):
+    raw = _stored_front(trained_run)
+    r = raw["returns"]
+    bound = float(np.median(r[:, 1]))
+    ok = np.flatnonzero(r[:, 1] >= bound)
+    by_hand = int(ok[np.argmax(r[ok, 0])])
+    code = main(["pick", str(trained_run), "--maximize", "forward", "--at-least", f"jump={bound}"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert f"(front point {by_hand}," in text and "forward" in text and "jump" in text
+    front = read_front(trained_run, ("forward", "jump"))
+    by_index = pick(front, maximize="0", at_least=[("1", bound)])
+    assert by_index.index == by_hand
+    assert pick(front, maximize="jump").index == int(np.argmax(r[:, 1]))
+
+
+def test_pick_errors_are_one_line(trained_run, capsys):
+    best = float(_stored_front(trained_run)["returns"][:, 1].max())
+    code = main(["pick", str(trained_run), "--maximize", "forward", "--at-least", "jump=1e6"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err
+    assert "jump=1e+06 is unsatisfiable" in err and f"{best:.6g}" in err
+    assert main(["pick", str(trained_run), "--maximize", "height"]) == 2
+    assert "allowed: forward, jump or an index 0..1" in capsys.readouterr().err
+    assert main(["pick", str(trained_run), "--weights", "0.5,0.6"]) == 2
+    assert "sums to 1.1" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------ html
+def _array(value) -> np.ndarray:
+    """A plotly JSON array: a list, or a typed array ``{"dtype": "f8", "bdata": base64}``."""
+    if isinstance(value, dict):
+        import base64
+
+        return np.frombuffer(base64.b64decode(value["bdata"]), dtype=value["dtype"])
+    return np.asarray(value)
+
+
+def test_pick_html_is_a_self_contained_interactive_scatter(trained_run, tmp_path, capsys):
+    page = tmp_path / "front.html"
+    main(["pick", str(trained_run), "--weights", "0.5,0.5", "--html", str(page)])
+    capsys.readouterr()
+    html = page.read_text()
+    assert html.lstrip().lower().startswith("<!doctype html>") and "Plotly.newPlot(" in html
+    assert "<script src=" not in html  # plotly.js is embedded, nothing is fetched
+    assert "plotly.js v" in html and len(html) > 1_000_000  # the bundle itself
+    call = html.split("Plotly.newPlot(", 1)[1]
+    figure, _ = json.JSONDecoder().raw_decode(call[call.index("[") :])
+    raw = _stored_front(trained_run)
+    points = figure[0]
+    assert points["type"] == "scatter" and len(points["text"]) == 5
+    np.testing.assert_allclose(_array(points["x"]), raw["returns"][:, 0])
+    np.testing.assert_allclose(_array(points["y"]), raw["returns"][:, 1])
+    hover = points["text"][1]
+    std = raw["episode_returns"][1].std(axis=0)
+    assert hover.startswith("preference (0.250, 0.750)")
+    assert f"forward: {raw['returns'][1, 0]:.4g} ± {std[0]:.3g}" in hover
+    assert figure[1]["name"] == "chosen" and len(_array(figure[1]["x"])) == 1
+
+
+@pytest.mark.skipif(
+    not shutil.which("chromium-headless-shell"), reason="no headless Chromium (Debian package)"
+)
+def test_the_page_renders_in_headless_chromium(trained_run, tmp_path, capsys):
+    page = tmp_path / "front.html"
+    main(["pick", str(trained_run), "--weights", "0.5,0.5", "--html", str(page)])
+    capsys.readouterr()
+    browser = ["chromium-headless-shell", "--no-sandbox", "--disable-gpu"]
+    dom = subprocess.run(
+        [*browser, "--virtual-time-budget=5000", "--dump-dom", page.as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    ).stdout
+    assert dom.count('class="point"') == 5 + 1  # every front point and the chosen one, drawn
+    assert ">forward<" in dom and ">jump<" in dom  # axis titles
+
+
+def test_three_objectives_are_a_3d_scatter():
+    from momba.evaluation import equally_spaced_preferences
+
+    prefs = equally_spaced_preferences(3, 10)
+    returns = prefs * [100.0, 50.0, -10.0]
+    html = front_html(prefs, returns, np.ones_like(returns), ["forward", "jump", "energy"], "t")
+    assert '"type":"scatter3d"' in html
+    assert '"zaxis":{"title":{"text":"energy"}}' in html
+    assert "energy: -10 ± 1" in html or "energy: -0 ± 1" in html
+
+
+# ------------------------------------------------------------------------------------ play
+def test_play_returns_are_the_evaluations_and_video_does_not_change_them(trained_run, tmp_path):
+    from momba.deploy.play import play
+
+    policy = load_policy(trained_run)
+    front = policy.front()
+    i, k = 3, front.episode_returns.shape[1]
+    seed = policy.config.seed + i * k  # the evaluator's reset seed of preference i's episodes
+    plain = play(policy, front.preferences[i], episodes=k, seed=seed)
+    for e, episode in enumerate(plain):
+        # equal up to float32 rounding: the evaluator acts on a batch, play on one observation
+        np.testing.assert_allclose(episode.returns, front.episode_returns[i, e], rtol=1e-5)
+    video = tmp_path / "clip.mp4"
+    filmed = play(policy, front.preferences[i], episodes=k, seed=seed, video=video, size=(64, 48))
+    for a, b in zip(plain, filmed, strict=True):
+        np.testing.assert_array_equal(a.returns, b.returns)
+        assert a.length == b.length == b.frames
+    assert video.stat().st_size > 0
+
+
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # imageio reads through ffmpeg
+def test_a_20_frame_video_has_20_frames_of_the_requested_size(trained_run, tmp_path, capsys):
+    import imageio.v3 as iio
+
+    video = tmp_path / "clip.mp4"
+    args = ["play", str(trained_run), "--pref", "0.3,0.7", "--episodes", "2", "--max-steps", "10"]
+    assert main([*args, "--seed", "1", "--video", str(video), "--size", "96x64"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("preference (0.3, 0.7)") == 2 and "video:" in out
+    frames = iio.imread(video)
+    assert frames.shape == (20, 64, 96, 3)
+    assert frames.std() > 1.0  # a rendered scene, not a blank image
+    gif = tmp_path / "clip.gif"
+    assert main(["play", str(trained_run), "--pref", "1,0", "--episodes", "1"] + [
+        "--max-steps", "5", "--video", str(gif), "--size", "48x32"
+    ]) == 0  # fmt: skip
+    assert iio.imread(gif).shape == (5, 32, 48, 3)
+
+
+def test_play_along_the_front(trained_run, capsys):
+    assert main(["play", str(trained_run), "--along-front", "3", "--episodes", "1"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [line.split("  ")[0] for line in lines] == [
+        "preference (0, 1)",
+        "preference (0.5, 0.5)",
+        "preference (1, 0)",
+    ]
+
+
+# ---------------------------------------------------------------------------------- export
+def test_onnx_export_matches_jax_and_runs_without_jax(trained_run, tmp_path, capsys):
+    from momba.deploy.export import random_inputs
+
+    out = tmp_path / "policy.onnx"
+    assert main(["export", str(trained_run), "--out", str(out)]) == 0
+    line = capsys.readouterr().out
+    assert "over 1000 random inputs" in line and "(allowed 1e-05)" in line
+    diff = float(line.split("random inputs: ")[1].split(" ")[0])
+    assert diff <= 1e-5
+    policy = load_policy(trained_run)
+    obs, prefs = random_inputs(policy, 257, seed=3)
+    np.savez(tmp_path / "inputs.npz", obs=obs, preference=prefs)
+    script = textwrap.dedent(
+        f"""
+        import sys
+        import numpy as np
+        import onnxruntime as ort
+        session = ort.InferenceSession({str(out)!r}, providers=["CPUExecutionProvider"])
+        names = [i.name for i in session.get_inputs()], [o.name for o in session.get_outputs()]
+        assert names == (["obs", "preference"], ["action"]), names
+        data = np.load({str(tmp_path / "inputs.npz")!r})
+        action = session.run(["action"], {{"obs": data["obs"], "preference": data["preference"]}})
+        np.save({str(tmp_path / "action.npy")!r}, action[0])
+        assert "jax" not in sys.modules and "momba" not in sys.modules
+        """
+    )
+    subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path)
+    action = np.load(tmp_path / "action.npy")
+    assert action.shape == (257, 3)
+    np.testing.assert_allclose(action, policy.act(obs, prefs), rtol=0, atol=1e-5)
+
+
+def test_report_writes_an_interactive_front(trained_run, tmp_path):
+    import shutil as sh
+
+    from momba.report.page import write_report
+
+    root = tmp_path / "results"
+    sh.copytree(trained_run, root / "momba-s3")
+    page = write_report(root, tmp_path / "report", reps=50)
+    html_file = page.parent / "figures" / "fronts_momba_Hopper-v4.html"
+    assert "(figures/fronts_momba_Hopper-v4.html)" in page.read_text()
+    html = html_file.read_text()
+    assert "<script src=" not in html and "plotly.js v" in html
+    call = html.split("Plotly.newPlot(", 1)[1]
+    figure, _ = json.JSONDecoder().raw_decode(call[call.index("[") :])
+    raw = _stored_front(trained_run)
+    assert [t["name"] for t in figure] == ["momba seed 3"]
+    np.testing.assert_allclose(_array(figure[0]["y"]), raw["returns"][:, 1])
+    assert figure[0]["text"][0].startswith("preference (0.000, 1.000)<br>forward: ")
+    again = write_report(root, tmp_path / "report", reps=50)  # rewriting gives the same page
+    assert (again.parent / "figures" / "fronts_momba_Hopper-v4.html").read_text() == html

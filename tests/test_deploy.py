@@ -233,3 +233,16 @@ def test_report_writes_an_interactive_front(trained_run, tmp_path):
     assert figure[0]["text"][0].startswith("preference (0.000, 1.000)<br>forward: ")
     again = write_report(root, tmp_path / "report", reps=50)  # rewriting gives the same page
     assert (again.parent / "figures" / "fronts_momba_Hopper-v4.html").read_text() == html
+
+
+def test_a_missing_extra_is_a_one_line_install_hint(trained_run, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "jax2onnx", None)  # as if momba[deploy] were not installed
+    assert main(["export", str(trained_run), "--out", str(tmp_path / "p.onnx")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith('install it with: pip install "momba[deploy]" (missing module: jax2onnx)')
+    assert "\n" not in err and not (tmp_path / "p.onnx").exists()
+    monkeypatch.setitem(sys.modules, "imageio", None)
+    monkeypatch.setitem(sys.modules, "imageio.v2", None)
+    video = ["--video", str(tmp_path / "v.mp4"), "--max-steps", "2", "--episodes", "1"]
+    assert main(["play", str(trained_run), "--pref", "0.5,0.5", *video]) == 2
+    assert 'pip install "momba[video]"' in capsys.readouterr().err

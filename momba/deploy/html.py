@@ -61,7 +61,7 @@ def fronts_figure(
         title: the figure title.
         highlight: ``(series index, row)`` drawn as a larger marker named "chosen".
     """
-    require("plotly", "deploy", "the interactive front")
+    require("plotly", None, "the interactive front")
     import plotly.graph_objects as go
 
     names = list(objectives)

@@ -32,19 +32,15 @@ PREFERENCE_SUM_ATOL = 1e-5
 
 
 def objective_names(env_id: str, reward_dim: int) -> tuple[str, ...]:
-    """Names of ``env_id``'s objectives: a momba task's declared names, else ``obj0..``.
+    """Names of ``env_id``'s ``reward_dim`` objectives (:func:`momba.envs.objective_names`).
 
     The seven momba tasks declare theirs beside their reward formulas
-    (:attr:`momba.envs.tasks.TaskSpec.objective_names`); MO-Gymnasium envs do not
-    name theirs, so they get ``obj0``, ``obj1``, ...
+    (:attr:`momba.envs.TaskSpec.objective_names`, e.g. ``forward, energy``);
+    MO-Gymnasium envs get ``obj0``, ``obj1``, ...
     """
-    from momba.envs import ENV_ID_TO_TASK, get_task
+    from momba.envs import objective_names as names
 
-    if env_id in ENV_ID_TO_TASK:
-        names = tuple(get_task(ENV_ID_TO_TASK[env_id]).objective_names)
-        if len(names) == reward_dim:
-            return names
-    return tuple(f"obj{i}" for i in range(reward_dim))
+    return tuple(names(env_id, reward_dim))
 
 
 def check_preferences(

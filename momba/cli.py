@@ -1,9 +1,9 @@
 """The ``momba`` command line: train, evaluate, sweep, report, presets, params.
 
 Bare ``momba train`` runs the embedded demo (:data:`DEMO`): a few thousand
-steps of the paper's agent on ``momba/Walker2d-v4`` that finish in a few minutes
-on a 2-core CPU and leave a run folder with a front to look at. Every flag
-overrides one field; ``--set KEY=VALUE`` reaches any config field.
+steps of the paper's agent on ``momba/Walker2d-v4`` that finish in about 4 minutes
+on a quiet 2-core CPU (up to 15 on a busy one) and leave a run folder with a front
+to look at. Every flag overrides one field; ``--set KEY=VALUE`` reaches any config field.
 """
 
 from __future__ import annotations
@@ -35,8 +35,10 @@ DEMO = {
 def _train_parser(sub) -> None:
     p = sub.add_parser(
         "train",
-        help="train an agent (bare: a few-minute demo on momba/Walker2d-v4)",
-        description="Train one seed and evaluate it with the paper's protocol.",
+        help="train an agent (bare: a ~4-minute demo on momba/Walker2d-v4)",
+        description="Train momba on one seed, or on several together with --seeds (or a "
+        "baseline with --algo), and evaluate it with the paper's protocol "
+        "(every --eval-every steps and at the end; HV with reference point 0).",
     )
     p.add_argument(
         "--env",
@@ -81,7 +83,7 @@ def _train_parser(sub) -> None:
         "--eval-prefs",
         type=int,
         default=DEMO["eval_prefs"],
-        help="evaluation preferences (default %(default)s)",
+        help="evaluation preferences, at least max(2, the env's objectives) (default %(default)s)",
     )
     p.add_argument(
         "--eval-episodes",
@@ -110,19 +112,40 @@ def _train_parser(sub) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="continue the interrupted run in DIR, or all seed_<k> runs in DIR (other flags "
-        "are ignored)",
+        help="continue the interrupted run in DIR, or all seed_<k> runs in DIR, with its stored "
+        "config (training flags are refused; a finished run is left as it is)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _evaluate_parser(sub) -> None:
-    p = sub.add_parser("evaluate", help="re-evaluate the latest checkpoint of a run folder")
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("--eval-prefs", type=int, default=100)
-    p.add_argument("--eval-episodes", type=int, default=5)
-    p.add_argument("--seed", type=int, default=0, help="base seed of the evaluation episodes")
-    p.add_argument("--no-progress", action="store_true")
+    p = sub.add_parser(
+        "evaluate",
+        help="re-evaluate the latest checkpoint of a run folder",
+        description="Re-evaluate the latest checkpoint of a momba run folder with the paper's "
+        "protocol and write RUN_DIR/evaluations/step_<N>-p<P>-e<E>-s<S>.{npz,json}; prints the "
+        "metrics as JSON. Baseline runs keep no checkpoint and are not re-evaluated.",
+    )
+    p.add_argument("run_dir", type=Path, help="a run folder written by momba train")
+    p.add_argument(
+        "--eval-prefs",
+        type=int,
+        default=100,
+        help="evaluation preferences, at least max(2, the env's objectives) (default %(default)s)",
+    )
+    p.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=5,
+        help="episodes per preference, at least 1 (default %(default)s)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="base seed of the evaluation episodes, at least 0 (default %(default)s)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -135,22 +158,47 @@ def parse_seeds(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+#: Config fields set by a ``momba train`` flag: their errors name the flag, not the field.
+FLAGS = {
+    "env_id": "--env",
+    "steps": "--steps",
+    "seed": "--seed",
+    "eval_every": "--eval-every",
+    "eval_prefs": "--eval-prefs",
+    "eval_episodes": "--eval-episodes",
+    "checkpoint_every": "--checkpoint-every",
+    "algo": "--algo",
+}
+
+
+def flag_error(message: str) -> str:
+    """``message`` of a config error, with a leading ``field=value`` written as ``--flag value``.
+
+    >>> flag_error("eval_prefs=0 is invalid; allowed: an integer >= 2")
+    '--eval-prefs 0 is invalid; allowed: an integer >= 2'
+    """
+    key, sep, rest = message.partition("=")
+    if sep and key in FLAGS:
+        value, space, tail = rest.partition(" ")
+        return f"{FLAGS[key]} {value.strip(chr(39))}{space}{tail}"
+    return message
+
+
 def build_config(args: argparse.Namespace):
-    """The :class:`momba.config.Config` described by ``momba train`` flags."""
+    """The :class:`momba.config.Config` described by ``momba train`` flags.
+
+    Errors in a value a flag gave name the flag (``--eval-prefs 0 is invalid; ...``); errors
+    in ``--set`` values name the field, as it was written.
+    """
     from momba.config import override, preset
 
     config = preset(args.preset)
-    for key, value in [
-        ("env_id", args.env_id),
-        ("steps", args.steps),
-        ("seed", args.seed),
-        ("eval_every", args.eval_every),
-        ("eval_prefs", args.eval_prefs),
-        ("eval_episodes", args.eval_episodes),
-        ("checkpoint_every", args.checkpoint_every),
-        ("algo", args.algo),
-    ]:
-        config = override(config, key, value)
+    for key in FLAGS:
+        config = override(config, key, getattr(args, key))
+    try:
+        config.validate()
+    except ValueError as e:
+        raise ValueError(flag_error(str(e))) from None
     for item in args.overrides:
         key, sep, value = item.partition("=")
         if not sep:
@@ -161,6 +209,8 @@ def build_config(args: argparse.Namespace):
 
 def _resume_dirs(path: Path) -> list[Path]:
     """The run folders ``--resume PATH`` continues: PATH itself, or its ``seed_<k>`` runs."""
+    if not path.exists():
+        raise ValueError(f"--resume {path} does not exist; allowed: a momba run folder")
     if (path / "config.json").is_file():
         return [path]
     seeds = sorted(path.glob("seed_*/config.json"), key=lambda p: int(p.parent.name[5:]))
@@ -172,17 +222,73 @@ def _resume_dirs(path: Path) -> list[Path]:
     return [p.parent for p in seeds]
 
 
+#: ``momba train`` defaults other than DEMO's: a flag that differs was given on the command line.
+_TRAIN_DEFAULTS = {**DEMO, "seeds": None, "algo": "momba", "out": None, "preset": "momba"}
+
+
+def _resume_conflicts(args: argparse.Namespace) -> list[str]:
+    """The training flags given beside ``--resume`` (it trains with the run's stored config)."""
+    names = {"env_id": "--env", "out": "--out", "preset": "--preset", "seeds": "--seeds"}
+    given = [
+        names.get(key) or FLAGS[key]
+        for key, default in _TRAIN_DEFAULTS.items()
+        if getattr(args, key) != default
+    ]
+    return given + (["--set"] if args.overrides else [])
+
+
+def _summary(result) -> str:
+    """The lines ``momba train`` prints for one finished run."""
+    last = result.rows[-1] if result.rows else {}
+    hv = last.get("hv", float("nan"))
+    note = ""
+    if hv == 0:
+        from momba.envs import objective_names
+        from momba.evaluation.metrics import hv_zero_reason
+
+        if result.front is not None:
+            names = objective_names(result.config.env_id, result.front.returns.shape[1])
+            reason = hv_zero_reason(result.front.returns, names)
+        else:
+            reason = "HV 0: no point is above the reference point 0 in every objective"
+        note = f" ({reason.removeprefix('HV 0: ')})" if reason else ""
+    params = result.num_params.get("total")
+    head = f"run folder: {result.run_dir}"
+    if result.finished:
+        head += f" (already finished at step {last.get('step')}; nothing was trained or changed)"
+    return (
+        f"{head}\n"
+        f"step {last.get('step')}: HV {hv:.6g}{note}  "
+        f"EUM {last.get('eum', float('nan')):.6g}  cardinality {last.get('cardinality')}"
+        + (f"  parameters {params:,}" if params is not None else "")
+    )
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from momba.training.loop import resume_seeds, seed_folders, train_seeds
 
     progress = not args.no_progress
     if args.resume is not None:
+        conflicts = _resume_conflicts(args)
+        if conflicts:
+            raise ValueError(
+                f"{', '.join(conflicts)} cannot be used with --resume {args.resume}, which "
+                "continues the run with its stored config; allowed with --resume: --no-progress "
+                "(to train longer or differently, start a new run with --out NEW_DIR)"
+            )
         results = resume_seeds(_resume_dirs(args.resume), progress=progress)
     else:
-        config = build_config(args)
-        from momba.envs import validate_env_id
+        from momba.envs import num_objectives, validate_env_id
+        from momba.evaluation.preferences import check_num_preferences
 
+        if not any(item.strip().startswith("env_id") for item in args.overrides):
+            validate_env_id(args.env_id)  # first: --eval-prefs is checked against its objectives
+            d = num_objectives(args.env_id)
+            check_num_preferences(args.eval_prefs, d, "--eval-prefs", args.env_id)
+        config = build_config(args)
         validate_env_id(config.env_id)
+        flag = "--eval-prefs" if config.eval_prefs == args.eval_prefs else "eval_prefs"
+        check_num_preferences(config.eval_prefs, num_objectives(config.env_id), flag, config.env_id)
         seeds = args.seeds or [config.seed]
         out = args.out
         if out is None:
@@ -199,14 +305,36 @@ def _cmd_train(args: argparse.Namespace) -> int:
             outs = [out] if args.seeds is None else seed_folders(out, seeds)
             results = train_seeds(config, seeds, outs, progress=progress)
     for result in results:
-        last = result.rows[-1] if result.rows else {}
-        print(
-            f"run folder: {result.run_dir}\n"
-            f"step {last.get('step')}: HV {last.get('hv', float('nan')):.6g}  "
-            f"EUM {last.get('eum', float('nan')):.6g}  cardinality {last.get('cardinality')}  "
-            f"parameters {result.num_params['total']:,}"
-        )
+        print(_summary(result))
     return 0
+
+
+def _check_evaluate(args: argparse.Namespace) -> None:
+    """Everything ``momba evaluate`` can check from the folder's JSON and its flags alone."""
+    from momba.config import from_dict
+    from momba.envs import num_objectives
+    from momba.evaluation.preferences import check_num_preferences
+    from momba.training.checkpoint import read_checkpoint_meta
+    from momba.training.run_folder import RunFolder
+
+    folder = RunFolder(args.run_dir)
+    config = from_dict(folder.read_config())
+    if config.algo != "momba":
+        raise ValueError(
+            f"{args.run_dir} is a {config.algo!r} baseline run: baselines keep no checkpoint and "
+            f"are not re-evaluated (their evaluated fronts are in {folder.fronts_dir}); "
+            "allowed: a momba run folder"
+        )
+    if args.eval_episodes < 1:
+        raise ValueError(
+            f"--eval-episodes {args.eval_episodes} is invalid; allowed: an integer >= 1"
+        )
+    if args.seed < 0:
+        raise ValueError(f"--seed {args.seed} is invalid; allowed: an integer >= 0")
+    check_num_preferences(
+        args.eval_prefs, num_objectives(config.env_id), "--eval-prefs", config.env_id
+    )
+    read_checkpoint_meta(folder.checkpoint_path)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -219,6 +347,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from momba.training.files import atomic_savez, atomic_write
     from momba.training.loop import load_agent
 
+    _check_evaluate(args)  # cheap checks: before the agent is built or anything compiles
     config, agent, state, step = load_agent(args.run_dir)
     act = compiled(agent)["act"]
     prefs = equally_spaced_preferences(agent.reward_dim, args.eval_prefs)
@@ -308,6 +437,7 @@ _SHAPE_FREE = (
     "alpha_lr",
     "alpha_init",
     "target_entropy",
+    "target_entropy_per_action",
     "batch_size",
     "utd",
     "preference_sampling",
@@ -449,7 +579,8 @@ def _version() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``momba`` command."""
-    parser = argparse.ArgumentParser(prog="momba", description=__doc__.splitlines()[0])
+    description = __doc__.splitlines()[0].replace("``", "")  # no reST markup in --help
+    parser = argparse.ArgumentParser(prog="momba", description=description)
     parser.add_argument("--version", action="version", version=f"momba {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     _train_parser(sub)

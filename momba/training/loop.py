@@ -29,18 +29,39 @@ from tqdm.auto import tqdm
 
 from momba.agent import Agent, ReplayBuffer, compiled, compiled_seeds, seed_slice, stack_states
 from momba.config import Config, from_dict
-from momba.envs import make_batched_env, make_env
+from momba.envs import make_batched_env, make_env, num_objectives, objective_names
 from momba.evaluation import FrontEvaluation, evaluate_front
-from momba.evaluation.preferences import equally_spaced_preferences
+from momba.evaluation.preferences import check_num_preferences, equally_spaced_preferences
 from momba.training.checkpoint import (
     flatten_state,
     load_checkpoint,
+    read_checkpoint_meta,
     save_checkpoint,
     unflatten_state,
 )
-from momba.training.run_folder import RunFolder
+from momba.training.run_folder import RunFolder, check_seed_root
 
 _TRAIN_METRICS = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
+
+
+def restart_rate(bar: tqdm) -> None:
+    """Base ``bar``'s rate and ETA only on the steps that follow (its count and elapsed stay).
+
+    tqdm's rate is a moving average over refreshes, and its refresh interval (dynamic
+    ``miniters``) adapts to the fastest rate seen. The step-0 evaluation, the random warm-up
+    (no updates: many times faster than training) and the first update's compile would
+    otherwise set both, so the ETA would promise a fraction of the real time. The trainer
+    calls this once, right after its first update.
+    """
+    if bar.disable:
+        return
+    from tqdm.std import EMA
+
+    bar._ema_dn, bar._ema_dt = EMA(bar.smoothing), EMA(bar.smoothing)
+    bar._ema_miniters = EMA(bar.smoothing)
+    if bar.dynamic_miniters:
+        bar.miniters = 0
+    bar.last_print_n, bar.last_print_t = bar.n, bar._time()
 
 
 @dataclasses.dataclass
@@ -53,6 +74,8 @@ class TrainResult:
         front: the last evaluation.
         num_params: trainable parameter counts of the agent.
         run_dir: the run folder, or ``None`` for an in-memory run.
+        finished: the run was already finished: resuming it trained nothing and changed
+            nothing.
     """
 
     config: Config
@@ -60,6 +83,7 @@ class TrainResult:
     front: FrontEvaluation | None
     num_params: dict[str, int]
     run_dir: Path | None
+    finished: bool = False
 
 
 def env_dims(env) -> tuple[int, np.ndarray, np.ndarray, int]:
@@ -180,6 +204,8 @@ class Trainer:
         _same_run_but_seed(self.configs)
         self.config = c = self.configs[0]
         self.progress = progress
+        # cheap checks first: nothing below may build an env or compile before they pass
+        check_num_preferences(c.eval_prefs, num_objectives(c.env_id), "eval_prefs", c.env_id)
         self.env = make_batched_env(c.env_id, len(configs))
         probe = make_env(c.env_id)
         self.agent = build_agent(c, probe)
@@ -203,6 +229,7 @@ class Trainer:
         self.template = states[0]
         self.state = stack_states(states)
         self.eval_prefs = equally_spaced_preferences(self.agent.reward_dim, c.eval_prefs)
+        self.objective_names = objective_names(c.env_id, self.agent.reward_dim)
         self.eval_env = None
         self.wall_s = 0.0  # wall-clock seconds of all sessions of this (joint) run
 
@@ -286,17 +313,36 @@ class Trainer:
         s.rows.append(row)
         s.front = front
         if s.folder is not None:
-            from momba.plotting import plot_front
+            from momba.plotting import front_title, plot_front
 
             s.folder.write_front(s.step, front.to_arrays())
             s.folder.write_metrics(s.rows)
+            head = f"{c.env_id}  seed {s.config.seed}  step {s.step}"
             plot_front(
                 front.returns,
                 front.preferences,
                 s.folder.path / "front.png",
-                title=f"{c.env_id}  seed {s.config.seed}  step {s.step}  HV {row['hv']:.4g}",
+                title=front_title(head, row["hv"], front.returns, c.env_id),
+                names=self.objective_names,
             )
         return row
+
+    def _evaluate_shown(self, bar: tqdm, desc: str, i: int) -> dict[str, Any]:
+        """:meth:`evaluate` seed ``i`` with the bar saying ``evaluating`` meanwhile."""
+        who = "" if self.num_seeds == 1 else f" seed {self.seeds[i].config.seed}"
+        bar.set_description_str(f"{desc} evaluating{who}")
+        try:
+            return self.evaluate(i)
+        finally:
+            bar.set_description_str(desc, refresh=False)
+
+    def _postfix(self, i: int) -> dict[str, str]:
+        """Progress-bar fields of seed ``i``: its seed (when there are several), HV and EUM."""
+        s = self.seeds[i]
+        out = {} if self.num_seeds == 1 else {"seed": str(s.config.seed)}
+        if s.rows:
+            out |= {"hv": f"{s.rows[-1]['hv']:.4g}", "eum": f"{s.rows[-1]['eum']:.4g}"}
+        return out
 
     def _train_s(self) -> float:
         """Seconds of this session spent outside evaluations."""
@@ -336,6 +382,7 @@ class Trainer:
             # checkpoints: at the first episode end after each multiple of checkpoint_every
             s.next_checkpoint = (s.step // c.checkpoint_every + 1) * c.checkpoint_every
             s.episode_over = True
+        was_finished = [s.step >= c.steps for s in self.seeds]  # their checkpoints stay as is
         desc = c.env_id if n == 1 else f"{c.env_id} x{n} seeds"
         bar = tqdm(
             total=n * c.steps,
@@ -352,7 +399,8 @@ class Trainer:
             with _sigterm_as_interrupt():
                 for i, s in enumerate(self.seeds):
                     if c.eval_at_start and s.step == 0 and not s.rows:
-                        self.evaluate(i)  # the untrained policy: the curve's first point
+                        self._evaluate_shown(bar, desc, i)  # the untrained policy: first point
+                rate_restarted = False  # the ETA counts learning steps only (restart_rate)
                 while (steps < c.steps).any():
                     # lockstep: only the seeds at the lowest unfinished step move this tick
                     low = steps[steps < c.steps].min()
@@ -394,6 +442,10 @@ class Trainer:
                             self.state, stacked, None if learn.all() else learn
                         )
                     bar.update(int(active.sum()))
+                    if metrics is not None and not rate_restarted:
+                        jax.block_until_ready(self.state)  # the first update, compile included
+                        restart_rate(bar)
+                        rate_restarted = True
                     for i in np.flatnonzero(active):
                         s = self.seeds[i]
                         s.step = int(steps[i])
@@ -403,10 +455,11 @@ class Trainer:
                             jax.block_until_ready(self.state)
                             if metrics is not None and learn[i]:
                                 s.last_train = {k: float(metrics[k][i]) for k in _TRAIN_METRICS}
-                            row = self.evaluate(i)
-                            bar.set_postfix(hv=f"{row['hv']:.4g}", eum=f"{row['eum']:.4g}")
+                            self._evaluate_shown(bar, desc, i)
+                            bar.set_postfix(self._postfix(i))
             for i in range(n):
-                self.save(i)
+                if not was_finished[i]:
+                    self.save(i)
         finally:
             bar.close()
             self.wall_s = self._wall()
@@ -435,7 +488,13 @@ def train(config: Config, out: str | Path | None = None, *, progress: bool = Tru
 
 
 def seed_folders(root: str | Path, seeds: list[int]) -> list[Path]:
-    """The run folders of a multi-seed run: ``root/seed_<k>`` for each seed ``k``."""
+    """The run folders of a multi-seed run: ``root/seed_<k>`` for each seed ``k``.
+
+    Raises:
+        RunFolderError: one line, when ``root`` is a file, holds a single-seed run or holds
+            anything but ``seed_<k>`` folders (see :func:`check_seed_root`); nothing is written.
+    """
+    check_seed_root(root)
     return [Path(root) / f"seed_{seed}" for seed in seeds]
 
 
@@ -466,6 +525,11 @@ def train_seeds(
 
     configs = [dataclasses.replace(config, seed=int(seed)) for seed in seeds]
     outs = [None] * len(configs) if outs is None else list(outs)
+    # every target is checked before anything is written or built (a failed start leaves
+    # nothing behind, and a bad folder is reported in a second, not after the compile)
+    for c, out in zip(configs, outs, strict=False):
+        if out is not None:
+            RunFolder(out).check_new(c.validate().to_dict())
     trainer = Trainer(configs, outs, progress)
     for s in trainer.seeds:
         if s.folder is not None:
@@ -482,7 +546,10 @@ def resume_seeds(run_dirs: list[str | Path], *, progress: bool = True) -> list[T
     """Continue several run folders of one config (different seeds) together.
 
     Each folder restarts from its own checkpoint (from scratch when it was
-    interrupted before its first one); seeds that are behind catch up first.
+    interrupted before its first one); seeds that are behind catch up first. A
+    finished run is left exactly as it is (its result is read back from the folder).
+    Every folder and checkpoint is checked (config and checkpoint metadata only) before
+    any environment is built or anything compiles.
     """
     folders = [RunFolder(d) for d in run_dirs]
     configs = [from_dict(f.read_config()) for f in folders]
@@ -491,6 +558,21 @@ def resume_seeds(run_dirs: list[str | Path], *, progress: bool = True) -> list[T
             from momba.baselines import resume_baseline
 
             resume_baseline(folder.path)
+    metas = [
+        read_checkpoint_meta(f.checkpoint_path) if f.checkpoint_path.exists() else None
+        for f in folders
+    ]
+    for folder, config, meta in zip(folders, configs, metas, strict=True):
+        if meta is not None and meta.get("config") != config.to_dict():
+            raise ValueError(
+                f"checkpoint {folder.checkpoint_path} belongs to another run (its config differs "
+                f"from {folder.config_path})"
+            )
+    steps = [None if m is None else int(m["step"]) for m in metas]
+    if all(k is not None and k >= c.steps for c, k in zip(configs, steps, strict=True)):
+        # finished: nothing to train, nothing to rewrite (a partly finished multi-seed run
+        # goes through the Trainer, whose finished seeds neither step nor save)
+        return [finished_result(*args) for args in zip(folders, configs, metas, strict=True)]
     trainer = Trainer(configs, [f.path for f in folders], progress)
     for i, folder in enumerate(folders):
         if folder.checkpoint_path.exists():
@@ -500,6 +582,30 @@ def resume_seeds(run_dirs: list[str | Path], *, progress: bool = True) -> list[T
                 path.unlink()
             folder.write_metrics([])
     return trainer.run()
+
+
+def finished_result(folder: RunFolder, config: Config, meta: dict[str, Any]) -> TrainResult:
+    """The :class:`TrainResult` of a finished run, read from its folder (nothing is trained).
+
+    ``num_params`` is counted from the agent's shapes (``jax.eval_shape``: no compile).
+    """
+    from momba.cli import env_dimensions, parameter_counts
+
+    counts = parameter_counts(config.agent, env_dimensions(config.env_id))
+    counts.pop("critic", None)
+    front = None
+    with contextlib.suppress(ValueError, OSError):
+        a = folder.read_front()
+        front = FrontEvaluation(
+            preferences=a["preferences"],
+            returns=a["returns"],
+            episode_returns=a["episode_returns"],
+            episode_lengths=a["episode_lengths"],
+            discounted_returns=a.get("discounted_returns"),
+            gamma=float(a["gamma"]) if "gamma" in a else None,
+            seed=int(a["seed"]) if "seed" in a else 0,
+        )
+    return TrainResult(config, list(meta["rows"]), front, counts, folder.path, finished=True)
 
 
 def load_agent(run_dir: str | Path):

@@ -1,0 +1,520 @@
+"""Issue 15: what a new user tripped on (run folders, errors that wait, help, progress, figures).
+
+The "errors that wait" tests prove that nothing expensive ran by making the batched env,
+the agent and the checkpoint loader raise if they are reached (:func:`no_build`).
+"""
+
+import ast
+import dataclasses
+import io
+import re
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+from tqdm.auto import tqdm
+
+import momba.baselines
+import momba.envs
+import momba.training.loop as loop
+from momba.cli import _summary, flag_error, main
+from momba.config import Config
+from momba.envs import objective_names
+from momba.evaluation import (
+    check_num_preferences,
+    equally_spaced_preferences,
+    evaluate_front,
+    hv_zero_reason,
+    min_preferences,
+)
+from momba.training.checkpoint import read_checkpoint_meta, save_checkpoint
+from momba.training.run_folder import RunFolder
+
+ROOT = Path(__file__).resolve().parents[1]
+#: A run of a few seconds on the CLI.
+FLAGS = ["--steps", "120", "--eval-every", "120", "--eval-prefs", "2", "--eval-episodes", "1"]
+FLAGS += ["--set", "learning_starts=100", "--set", "agent.actor.width=8"]
+FLAGS += ["--set", "agent.critic.width=8", "--set", "agent.num_atoms=11"]
+FLAGS += ["--set", "agent.batch_size=8", "--env", "momba/Swimmer-v4"]
+
+
+@pytest.fixture
+def no_build(monkeypatch):
+    """Make every expensive step (batched env, agent, checkpoint arrays) fail the test."""
+
+    def expensive(*args, **kwargs):
+        raise AssertionError("an expensive step ran before the cheap checks")
+
+    monkeypatch.setattr(loop, "make_batched_env", expensive)
+    monkeypatch.setattr(momba.envs, "make_batched_env", expensive)
+    monkeypatch.setattr(loop, "build_agent", expensive)
+    monkeypatch.setattr(loop, "load_agent", expensive)
+    monkeypatch.setattr(loop, "load_checkpoint", expensive)
+
+
+def _run_folder(path: Path, config: Config) -> Path:
+    RunFolder(path).create(config.to_dict(), "test")
+    return path
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    return err
+
+
+# ------------------------------------------------------------------------------------- bugs
+def test_seeds_refuse_a_folder_that_holds_a_run(tmp_path, capsys, no_build, tiny):
+    run = _run_folder(tmp_path / "run", tiny())
+    assert main(["train", "--seeds", "0-1", "--out", str(run), *FLAGS, "--no-progress"]) == 2
+    err = _one_line_error(capsys)
+    assert f"--out {run} already holds a single-seed momba run" in err
+    assert sorted(p.name for p in run.iterdir()) == ["config.json", "fronts"]  # no seed_<k>
+
+
+def test_failed_multi_seed_start_writes_nothing(tmp_path, capsys, no_build, tiny):
+    root = tmp_path / "x"
+    _run_folder(root / "seed_1", tiny(seed=1))
+    assert main(["train", "--seeds", "2,1", "--out", str(root), *FLAGS, "--no-progress"]) == 2
+    err = _one_line_error(capsys)
+    assert f"--out {root / 'seed_1'} already holds a momba run of another config" in err
+    assert sorted(p.name for p in root.iterdir()) == ["seed_1"]  # seed_2 was never made
+
+
+def test_failed_baseline_start_leaves_no_folder(tmp_path, monkeypatch, no_build, tiny):
+    out = tmp_path / "pgmorl"
+    config = tiny(env_id="momba/Hopper-v3", algo="pgmorl", eval_prefs=2)
+    with pytest.raises(ValueError, match=r"eval_prefs=2 is invalid; allowed: an integer >= 3"):
+        momba.baselines.train_baseline(config, out)
+    assert not out.exists()
+
+    def fails_after_writing(config, out, *, progress, options):  # as the library can
+        RunFolder(out).create(config.to_dict(), "test")
+        (Path(out) / "baseline.log").write_text("started\n")
+        raise ValueError("the library failed")
+
+    fake = types.SimpleNamespace(train=fails_after_writing)
+    monkeypatch.setattr(
+        momba.baselines, "importlib", types.SimpleNamespace(import_module=lambda n: fake)
+    )
+    config = tiny(algo="pgmorl")
+    for folder, existed in ((tmp_path / "new", False), (tmp_path / "empty", True)):
+        if existed:
+            folder.mkdir()
+        for _ in range(2):  # the same start again gets the same error, not "already holds"
+            with pytest.raises(ValueError, match="the library failed"):
+                momba.baselines.train_baseline(config, folder)
+        assert folder.exists() == existed and (not existed or not any(folder.iterdir()))
+
+
+def test_negative_seed_is_a_one_line_error(capsys, no_build):
+    assert main(["train", "--seed", "-1", "--no-progress"]) == 2
+    err = _one_line_error(capsys)
+    assert "--seed -1 is invalid; allowed: an integer >= 0" in err
+    assert "non-negative" not in err  # numpy's own message
+    with pytest.raises(ValueError, match=r"^seed=-1 is invalid; allowed: an integer >= 0$"):
+        Config(seed=-1).validate()
+
+
+# ---------------------------------------------------------------------------- errors that wait
+def test_out_of_another_config_fails_before_anything_is_built(tmp_path, capsys, no_build, tiny):
+    run = _run_folder(tmp_path / "run", tiny())
+    assert main(["train", "--out", str(run), *FLAGS, "--no-progress"]) == 2
+    err = _one_line_error(capsys)
+    assert "already holds a momba run of another config (it differs in " in err
+    assert "steps" in err and "--resume" not in err  # it is not this run: no resume advice
+    baseline = _run_folder(tmp_path / "base", tiny(algo="gpi-ls"))
+    with pytest.raises(ValueError, match="'gpi-ls' baseline run .* cannot be resumed"):
+        RunFolder(baseline).check_new(tiny().to_dict())
+
+
+@pytest.mark.parametrize(
+    "content", [b"PK\x03\x04" + b"\0" * 300, b"not a zip" * 20], ids=["truncated", "not-a-zip"]
+)
+def test_broken_checkpoint_fails_before_anything_is_built(
+    tmp_path, capsys, no_build, tiny, content
+):
+    run = _run_folder(tmp_path / "run", tiny())
+    (run / "checkpoint.npz").write_bytes(content)
+    for command in (["train", "--resume", str(run)], ["evaluate", str(run)]):
+        assert main([*command, "--no-progress"]) == 2
+        err = _one_line_error(capsys)
+        assert "is corrupt or not a momba checkpoint" in err
+        assert "pickle" not in err  # no numpy allow_pickle advice
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--eval-prefs", "0"], "--eval-prefs 0 is invalid; allowed: an integer >= 3"),
+        (["--eval-prefs", "-3"], "--eval-prefs -3 is invalid; allowed: an integer >= 3"),
+        (["--eval-prefs", "2"], "--eval-prefs 2 is invalid; allowed: an integer >= 3"),
+        (["--eval-episodes", "0"], "--eval-episodes 0 is invalid; allowed: an integer >= 1"),
+        (["--seed", "-2"], "--seed -2 is invalid; allowed: an integer >= 0"),
+    ],
+)
+def test_evaluate_checks_its_flags_first(tmp_path, capsys, no_build, tiny, flags, message):
+    run = _run_folder(tmp_path / "run", tiny(env_id="momba/Hopper-v3", eval_prefs=3))
+    assert main(["evaluate", str(run), *flags, "--no-progress"]) == 2
+    err = _one_line_error(capsys)
+    assert message in err
+    if flags[0] == "--eval-prefs":
+        assert "(momba/Hopper-v3 has 3 objectives; the minimum is max(2, objectives))" in err
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--eval-prefs", "0"], "--eval-prefs 0 is invalid; allowed: an integer >= 2"),
+        (["--eval-prefs", "1"], "--eval-prefs 1 is invalid; allowed: an integer >= 2"),
+        (
+            ["--env", "momba/Hopper-v3", "--eval-prefs", "2"],
+            "--eval-prefs 2 is invalid; allowed: an integer >= 3",
+        ),
+        (["--eval-episodes", "0"], "--eval-episodes 0 is invalid"),
+        (["--steps", "0"], "--steps 0 is invalid"),
+        (["--set", "eval_prefs=1"], "eval_prefs=1 is invalid; allowed: an integer >= 2"),
+    ],
+)
+def test_train_errors_name_the_flag_and_the_real_minimum(
+    tmp_path, capsys, no_build, flags, message
+):
+    assert main(["train", *flags, "--no-progress", "--out", str(tmp_path / "out")]) == 2
+    assert message in _one_line_error(capsys)
+    assert not (tmp_path / "out").exists()
+
+
+def test_eval_prefs_minimum_is_one_rule(no_build, tiny):
+    assert [min_preferences(d) for d in (1, 2, 3, 5)] == [2, 2, 3, 5]
+    assert check_num_preferences(3, 3) == 3
+    with pytest.raises(ValueError, match=r"^eval_prefs=2 is invalid; allowed: an integer >= 3 "):
+        check_num_preferences(2, 3)
+    with pytest.raises(ValueError, match=r"^--eval-prefs 1 is invalid; allowed: an integer >= 2"):
+        check_num_preferences(1, None, "--eval-prefs")
+    with pytest.raises(ValueError, match=r"allowed: an integer >= 3 \(max\(2, d\) for d=3"):
+        equally_spaced_preferences(3, 2)
+    with pytest.raises(ValueError, match=r"eval_prefs=1 is invalid; allowed: an integer >= 2 "):
+        Config(eval_prefs=1).validate()
+    with pytest.raises(ValueError, match="eval_prefs=2 is invalid; allowed: an integer >= 3"):
+        loop.Trainer(tiny(env_id="momba/Hopper-v3", eval_prefs=2), progress=False)
+    assert (
+        flag_error("eval_prefs=0 is invalid; allowed: x") == "--eval-prefs 0 is invalid; allowed: x"
+    )
+    assert flag_error("env_id='nope' is unknown") == "--env nope is unknown"
+    assert flag_error("agent.tau=2 is invalid") == "agent.tau=2 is invalid"
+
+
+def test_empty_preferences_get_a_preference_error(no_build):
+    for empty in (np.zeros((0, 2)), []):
+        with pytest.raises(ValueError, match=r"hold no preference; allowed: one preference") as e:
+            evaluate_front("momba/Hopper-v4", lambda o, w: 0 * o[:, :3], empty)
+        assert "num_envs" not in str(e.value)
+
+
+# ----------------------------------------------------------------------- messages and help
+def test_messages(tmp_path, capsys, no_build, tiny):
+    base = _run_folder(tmp_path / "base", tiny(algo="pgmorl"))
+    assert main(["evaluate", str(base)]) == 2
+    assert "'pgmorl' baseline run: baselines keep no checkpoint and are not re-evaluated" in (
+        _one_line_error(capsys)
+    )
+    missing = tmp_path / "missing"
+    for command in (["evaluate", str(missing)], ["train", "--resume", str(missing)]):
+        assert main(command) == 2
+        assert f"{missing} does not exist" in _one_line_error(capsys)
+    assert main(["report", str(missing)]) == 2
+    assert f"RESULTS_ROOT {missing} does not exist" in _one_line_error(capsys)
+    sweep = tmp_path / "bad.yaml"
+    sweep.write_text("name: x\nenvs: [a, b\nvariants: 3\n")
+    assert main(["sweep", str(sweep)]) == 2
+    err = _one_line_error(capsys)
+    assert f"sweep file {sweep} is not valid YAML: line 3, column 9:" in err
+    assert "<unicode string>" not in err
+    with pytest.raises(ValueError, match="no checkpoint at"):
+        read_checkpoint_meta(base / "checkpoint.npz")
+
+
+def test_resume_refuses_training_flags(tmp_path, capsys, no_build, tiny):
+    run = _run_folder(tmp_path / "run", tiny())
+    assert main(["train", "--resume", str(run), "--steps", "9000", "--set", "seed=2"]) == 2
+    err = _one_line_error(capsys)
+    assert err.startswith(f"momba: error: --steps, --set cannot be used with --resume {run}")
+
+
+def test_help_texts(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "``" not in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for fragment in ("(default 100)", "(default 5)", "(default 0)", "run folder written by"):
+        assert fragment in text
+    assert "Baseline runs keep no checkpoint" in text and "no progress bar" in text
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "Train one seed and" not in text and "several together with --seeds" in text
+
+
+# ------------------------------------------------------------------------------- progress
+def test_restart_rate_drops_the_warm_up_from_the_eta():
+    clock = [0.0]
+
+    def bar_at_zero():
+        bar = tqdm(total=10_000, file=io.StringIO(), mininterval=0.0)
+        bar._time = lambda: clock[0]
+        bar.start_t = bar.last_print_t = 0.0
+        return bar
+
+    rates = []
+    for restart in (False, True):
+        clock[0] = 0.0
+        bar = bar_at_zero()
+        for _ in range(10):  # random warm-up: 1000 steps/s
+            clock[0] += 0.1
+            bar.update(100)
+        clock[0] += 30.0  # first update: the compile
+        bar.update(1)
+        if restart:
+            loop.restart_rate(bar)
+        for _ in range(20):  # training: 10 steps/s
+            clock[0] += 1.0
+            bar.update(10)
+        rates.append(bar.format_dict["rate"])
+        assert bar.format_dict["elapsed"] == pytest.approx(clock[0])  # elapsed keeps counting
+        bar.close()
+    assert rates[1] == pytest.approx(10.0)
+    # without the restart the compile and the warm-up's refresh interval skew it
+    assert rates[0] != pytest.approx(10.0, rel=0.1)
+
+
+def _stub_trainer(num_seeds, seeds, seen, bar):
+    """What Trainer._evaluate_shown and Trainer._postfix read of a trainer."""
+    stub = types.SimpleNamespace(num_seeds=num_seeds)
+    stub.seeds = [
+        types.SimpleNamespace(
+            config=types.SimpleNamespace(seed=k), rows=[{"hv": 12.5, "eum": 1.25}], last_train={}
+        )
+        for k in seeds
+    ]
+    stub.evaluate = lambda i: seen.append(bar.desc) or {"hv": 0.0}  # the bar during the eval
+    return stub
+
+
+def test_bar_says_evaluating_and_which_seed():
+    seen = []
+    bar = tqdm(total=10, file=io.StringIO(), desc="env x2 seeds")
+    stub = _stub_trainer(2, [4, 7], seen, bar)
+    loop.Trainer._evaluate_shown(stub, bar, "env x2 seeds", 1)
+    assert seen == ["env x2 seeds evaluating seed 7"] and bar.desc == "env x2 seeds"
+    assert loop.Trainer._postfix(stub, 1) == {"seed": "7", "hv": "12.5", "eum": "1.25"}
+    seen.clear()
+    bar.set_description_str("env")
+    loop.Trainer._evaluate_shown(_stub_trainer(1, [0], seen, bar), bar, "env", 0)
+    assert seen == ["env evaluating"] and bar.desc == "env"
+    bar.close()
+
+
+@pytest.mark.parametrize("progress", [True, False])
+def test_baseline_bar_says_evaluating(tiny, progress):
+    from momba.baselines.evaluation import Recorder
+    from momba.evaluation import FrontEvaluation
+
+    recorder = Recorder(tiny(algo="gpi-ls"), None, 2, 0.99, progress)
+    seen = []
+    returns = np.array([[1.0, 2.0], [2.0, 1.0]])
+
+    def run():
+        seen.append(recorder.bar.desc)
+        prefs = equally_spaced_preferences(2, 2)
+        return FrontEvaluation(prefs, returns, returns[:, None, :], np.ones((2, 1), int))
+
+    row = recorder._record(0, None, run, None)
+    recorder.close()
+    assert seen == ["gpi-ls momba/Hopper-v4 evaluating"] and row["hv"] == 3.0
+    assert recorder.bar.desc == "gpi-ls momba/Hopper-v4"
+
+
+def test_sweep_bar_counts_running_trials():
+    from momba.experiments.sweep import running_and_queued, trial_slots
+
+    assert trial_slots({"CPU": 2.0}, {"num_cpus": 1.0, "num_gpus": 0.0}) == 2
+    assert trial_slots({"CPU": 16.0, "GPU": 1.0}, {"num_cpus": 1.0, "num_gpus": 0.5}) == 2
+    assert trial_slots({"CPU": 1.0}, {"num_cpus": 4.0, "num_gpus": 0.0}) == 1
+    assert trial_slots({"CPU": 8.0}, {"num_cpus": 0.0, "num_gpus": 0.0}) is None
+    assert running_and_queued(6, 2) == (2, 4)
+    assert running_and_queued(1, 2) == (1, 0)
+    assert running_and_queued(3, None) == (3, 0)
+
+
+def test_resume_of_a_finished_run_changes_nothing(tmp_path, capsys, no_build, tiny):
+    config = tiny(env_id="momba/Swimmer-v4", steps=200)
+    run = _run_folder(tmp_path / "run", config)
+    rows = [{"step": 200, "hv": 0.0, "eum": 3.5, "cardinality": 1}]
+    RunFolder(run).write_metrics(rows)
+    meta = {"config": config.to_dict(), "step": 200, "rows": rows, "finished": True}
+    save_checkpoint(run / "checkpoint.npz", {}, meta)
+    files = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert f"run folder: {run} (already finished at step 200; nothing was trained" in out
+    assert "HV 0 (no point is above the reference point 0 in every objective)" in out
+    assert re.search(r"parameters \d[\d,]*\n", out)
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == files
+
+
+@pytest.mark.slow
+def test_real_run_progress_finished_resume_and_summary(tmp_path, capsys, monkeypatch):
+    run = tmp_path / "run"
+    assert main(["train", "--out", str(run), *FLAGS]) == 0
+    captured = capsys.readouterr()
+    assert "momba/Swimmer-v4 evaluating" in captured.err  # the bar's status while evaluating
+    files = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+
+    def expensive(*args, **kwargs):
+        raise AssertionError("a finished run built a batched env")
+
+    monkeypatch.setattr(loop, "make_batched_env", expensive)
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "already finished at step 120; nothing was trained or changed" in out
+    assert re.search(r"step 120: HV \S+.*parameters \d", out)
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == files
+
+
+# ------------------------------------------------------------------------------- HV 0
+def test_hv_zero_is_explained(tiny):
+    low_jump = np.array([[10.0, -1.0], [5.0, -2.0]])
+    assert hv_zero_reason(low_jump, ["forward", "jump"]) == (
+        "HV 0: every point's jump return is <= 0, the reference point"
+    )
+    assert hv_zero_reason(np.array([[1.0, -1.0], [-1.0, 1.0]])) == (
+        "HV 0: no point is above the reference point 0 in every objective"
+    )
+    assert hv_zero_reason(np.array([[1.0, 1.0], [-1.0, 3.0]])) is None
+    from momba.plotting import front_title
+
+    title = front_title("momba/Hopper-v4  step 0", 0.0, low_jump, "momba/Hopper-v4")
+    assert title == (
+        "momba/Hopper-v4  step 0  HV 0\nevery point's jump return is <= 0, the reference point"
+    )
+    assert front_title("x", 3.0, np.array([[1.0, 3.0]])) == "x  HV 3"
+    front = types.SimpleNamespace(returns=low_jump)
+    rows = [{"step": 500, "hv": 0.0, "eum": 1.0, "cardinality": 2}]
+    result = loop.TrainResult(tiny(), rows, front, {"total": 10}, Path("r"))
+    assert "HV 0 (every point's jump return is <= 0, the reference point)  EUM 1" in (
+        _summary(result)
+    )
+
+
+# -------------------------------------------------------------------------------- figures
+def test_objective_names():
+    assert objective_names("momba/Hopper-v3") == ["forward", "jump", "energy"]
+    assert objective_names("momba/Walker2d-v4") == ["forward", "energy"]
+    assert objective_names("momba/Hopper-v4", 3) == ["obj0", "obj1", "obj2"]
+    assert objective_names("mo-hopper-v5", 3) == ["obj0", "obj1", "obj2"]
+    assert objective_names(None, 2) == ["obj0", "obj1"]
+
+
+def _capture(monkeypatch, module):
+    figures = []
+    save = module._save
+
+    def keep(fig, *args):
+        figures.append(fig)
+        return save(fig, *args)
+
+    monkeypatch.setattr(module, "_save", keep)
+    return figures
+
+
+def test_front_plot_axes_and_empty(tmp_path, monkeypatch):
+    import momba.plotting as plotting
+
+    figures = _capture(monkeypatch, plotting)
+    returns = np.array([[1.0, 2.0, 3.0], [3.0, 2.0, 1.0]])
+    prefs = equally_spaced_preferences(3, 3)[:2]
+    plotting.plot_front(
+        returns, prefs, tmp_path / "a.png", names=objective_names("momba/Hopper-v3")
+    )
+    axes = [ax for ax in figures[0].axes if ax.get_label() != "<colorbar>"][:3]
+    assert [(ax.get_xlabel(), ax.get_ylabel()) for ax in axes] == [
+        ("forward return", "jump return"),
+        ("forward return", "energy return"),
+        ("jump return", "energy return"),
+    ]
+    plotting.plot_front(np.zeros((0, 2)), np.zeros((0, 2)), tmp_path / "b.png")
+    assert [t.get_text() for t in figures[1].axes[0].texts] == ["no data"]
+    assert (tmp_path / "b.png").stat().st_size > 0
+
+
+def _report_analysis(root: Path, env_id: str):
+    from momba.config import preset
+    from momba.report.collect import collect
+    from momba.report.tables import analyse
+
+    prefs = equally_spaced_preferences(2, 6)
+    returns = np.stack([np.linspace(0, 90, 6), np.linspace(90, 0, 6)], axis=1)
+    front = {
+        "preferences": prefs,
+        "returns": returns,
+        "episode_returns": returns[:, None, :],
+        "episode_lengths": np.full((6, 1), 500),
+        "seed": np.asarray(0),
+    }
+    for label, with_front in (("momba", True), ("capql", False)):
+        config = dataclasses.replace(preset(label), env_id=env_id, steps=1000, eval_every=500)
+        folder = RunFolder(root / label)
+        folder.create(config.to_dict(), "test")
+        rows = [{"step": s, "hv": 100.0 + s, "eum": 1.0 + s / 1000} for s in (0, 500, 1000)]
+        for step in (0, 500, 1000):
+            if with_front:
+                folder.write_front(step, front)
+        folder.write_metrics(rows)
+    return analyse(collect(root), reps=20)
+
+
+def test_report_figures(tmp_path, monkeypatch):
+    import matplotlib.image
+
+    from momba.report import figures
+
+    env_id = "momba/Hopper-v4"
+    analysis = _report_analysis(tmp_path / "runs", env_id)
+    captured = _capture(monkeypatch, figures)
+    png, _ = figures.plot_fronts(analysis, env_id, tmp_path / "fronts")
+    fig = captured[-1]
+    titles = [ax.get_title() for ax in fig.axes if ax.get_visible()]
+    assert titles == ["momba (1 seed)", "capql (0 seeds)"]
+    assert [t.get_text() for t in fig.axes[1].texts] == ["no data"]
+    assert fig.axes[0].get_xlabel() == "forward return"
+    assert fig.axes[0].get_ylabel() == "jump return"
+    assert min(fig.axes[0].title.get_fontsize(), fig.axes[0].xaxis.label.get_fontsize()) >= 9
+    # the title wraps: it never widens the canvas beyond the figure's own size
+    height, width = matplotlib.image.imread(png).shape[:2]
+    assert width <= 1.05 * fig.get_figwidth() * figures.DPI
+    figures.plot_curves(analysis, env_id, tmp_path / "curves")
+    legend = [t.get_text() for t in captured[-1].axes[1].get_legend().get_texts()]
+    assert "momba (1 seed: no CI)" in legend
+    figures.plot_aggregate(analysis, tmp_path / "aggregate")
+    ticks = [t.get_text() for t in captured[-1].axes[0].get_yticklabels()]
+    assert ticks and all(t.endswith("(1 seed: no CI)") for t in ticks)
+
+
+# --------------------------------------------------------------------------------- README
+def test_readme_snippets_and_demo_time():
+    text = (ROOT / "README.md").read_text()
+    assert "about 4 min on a quiet 2-core machine, up to 15 min on a busy one" in text
+    for block in re.findall(r"```python\n(.*?)```", text, flags=re.S):
+        tree = ast.parse(block)
+        imported = {
+            (alias.asname or alias.name).split(".")[0]
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Import | ast.ImportFrom)
+            for alias in node.names
+        }
+        used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
+        unused = imported - used - {"momba"}  # `import momba` registers the envs
+        assert not unused, f"unused import(s) {unused} in README snippet:\n{block}"

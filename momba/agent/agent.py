@@ -38,6 +38,48 @@ from momba.networks import Actor, CriticEnsemble, project_weights
 
 Params = Any
 
+#: What the divergence guard checks after every update, as bits of the ``nonfinite`` metric
+#: (bit ``k`` set: quantity ``k`` holds a NaN or an infinity).
+NONFINITE_QUANTITIES = (
+    "critic loss",
+    "actor loss",
+    "alpha",
+    "critic parameters",
+    "actor parameters",
+)
+
+
+def _finite_tree(tree: Params) -> jax.Array:
+    """Whether every leaf of ``tree`` is finite; one sum per leaf (a NaN or ±inf survives it)."""
+    return jnp.all(jnp.stack([jnp.isfinite(jnp.sum(x)) for x in jax.tree_util.tree_leaves(tree)]))
+
+
+def nonfinite_code(
+    critic_loss: jax.Array,
+    actor_loss: jax.Array,
+    alpha: jax.Array,
+    critic: Params,
+    actor: Params,
+) -> jax.Array:
+    """The ``nonfinite`` metric: an int32 whose bit ``k`` flags ``NONFINITE_QUANTITIES[k]``."""
+    finite = jnp.stack(
+        [
+            jnp.isfinite(critic_loss),
+            jnp.isfinite(actor_loss),
+            jnp.isfinite(alpha),
+            _finite_tree(critic),
+            _finite_tree(actor),
+        ]
+    )
+    return jnp.sum(jnp.where(finite, 0, 2 ** jnp.arange(len(NONFINITE_QUANTITIES)))).astype(
+        jnp.int32
+    )
+
+
+def nonfinite_names(code: int) -> list[str]:
+    """The quantities flagged in a ``nonfinite`` code (empty when it is 0)."""
+    return [name for k, name in enumerate(NONFINITE_QUANTITIES) if int(code) >> k & 1]
+
 
 @struct.dataclass
 class AgentState:
@@ -468,6 +510,9 @@ class Agent:
             "entropy": -jnp.mean(logp),
             "q_mean": q_mean,
             **diagnostics,
+            "nonfinite": nonfinite_code(
+                c_loss, a_loss, jnp.exp(log_alpha), critic, actor
+            ),  # 0 while everything is finite; see NONFINITE_QUANTITIES
         }
         return state, metrics
 

@@ -18,16 +18,20 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import signal
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
 from momba.agent import Agent, ReplayBuffer, compiled, compiled_seeds, seed_slice, stack_states
+from momba.agent.agent import nonfinite_code, nonfinite_names
 from momba.config import Config, from_dict
 from momba.envs import make_batched_env, make_env, num_objectives, objective_names
 from momba.evaluation import FrontEvaluation, evaluate_front
@@ -41,7 +45,68 @@ from momba.training.checkpoint import (
 )
 from momba.training.run_folder import RunFolder, check_seed_root
 
-_TRAIN_METRICS = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
+_TRAIN_METRICS = (
+    "critic_loss",
+    "actor_loss",
+    "alpha",
+    "entropy",
+    "q_mean",
+    # how the critic's target sits on its support (Agent.critic_target)
+    "target_mass_vmin",
+    "target_mass_vmax",
+    "soft_term",
+    "reward_term",
+)
+#: Read the last update's metrics on the host every this many steps of a seed (and at every
+#: evaluation), for the progress bar and the saturation warning.
+DIAGNOSTICS_EVERY = 500
+#: Warn when more than this share of the critic's target mass sits on one end atom.
+SATURATION_WARNING = 0.5
+
+
+class DivergenceError(ValueError):
+    """A run (or some seeds of it) stopped because a quantity became NaN or infinite.
+
+    A ``ValueError`` like every user-facing error: its cause is the config (e.g. a learning
+    rate that explodes) or the environment, and the CLI prints it as one line per seed.
+
+    The message is one line per diverged seed: the step, the quantity, and what the run
+    folder still holds (its last finite checkpoint and every finished metrics row).
+    """
+
+
+@functools.lru_cache(maxsize=16)
+def _state_guard(agent: Agent):
+    """Jitted ``nonfinite`` codes ``(N,)`` of a stacked state's α, critics and actor."""
+
+    def one(state):
+        zero = jnp.zeros((), jnp.float32)
+        return nonfinite_code(zero, zero, jnp.exp(state.log_alpha), state.critic, state.actor)
+
+    return jax.jit(jax.vmap(one))
+
+
+def saturation_warning(last_train: dict[str, float], v_min: float, v_max: float) -> str | None:
+    """The one-line warning for a critic target clipped at an end of its support, or ``None``.
+
+    ``last_train`` holds the diagnostics of :meth:`momba.agent.Agent.critic_target`. For a
+    categorical critic more than half of the projected target mass on the lowest or highest
+    atom means the target carries (almost) no information about the action: Q is flat and the
+    actor learns from the entropy bonus alone. The likely cause is the soft return
+    ``Σ γ^t (ρ − α log π)`` lying outside ``[v_min, v_max]``, which the message spells out.
+    """
+    low = last_train.get("target_mass_vmin", 0.0)
+    high = last_train.get("target_mass_vmax", 0.0)
+    if max(low, high) <= SATURATION_WARNING:
+        return None
+    end, mass = ("v_max", high) if high >= low else ("v_min", low)
+    soft, reward = last_train.get("soft_term", 0.0), last_train.get("reward_term", 0.0)
+    return (
+        f"warning: {mass:.0%} of the critic's target mass sits on the {end} atom of "
+        f"[{v_min:g}, {v_max:g}]: per step the entropy bonus -alpha*log(pi) is {soft:.3g} "
+        f"against a scaled reward of {reward:.3g}, so the soft return leaves the support; "
+        "expect a flat critic until alpha shrinks (see docs/agent.md, preset momba-fast)"
+    )
 
 
 def restart_rate(bar: tqdm) -> None:
@@ -143,6 +208,9 @@ class _Seed:
     rows: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     last_train: dict[str, float] = dataclasses.field(default_factory=dict)
     front: FrontEvaluation | None = None
+    saturation_warned: bool = False
+    checkpoint_step: int | None = None  # step of the last checkpoint written or restored
+    diverged: str | None = None  # the one-line divergence report, once the seed stopped
     # loop bookkeeping (not checkpointed: rebuilt from `step` at an episode boundary)
     obs: np.ndarray | None = None
     pref: np.ndarray | None = None
@@ -253,11 +321,13 @@ class Trainer:
             "wall_s": self._wall(),
             "rows": s.rows,
             "last_train": s.last_train,
+            "saturation_warned": s.saturation_warned,
             "host_rng": s.rng.bit_generator.state,
             "buffer": buf["meta"],
             "finished": s.step >= s.config.steps,
         }
         save_checkpoint(s.folder.checkpoint_path, arrays, meta)
+        s.checkpoint_step = s.step
 
     def restore(self, i: int) -> None:
         """Load seed ``i``'s checkpoint from its run folder."""
@@ -273,7 +343,9 @@ class Trainer:
         s.buffer.load_state_dict(arrays, meta["buffer"])
         s.rng.bit_generator.state = meta["host_rng"]
         s.step, s.episodes = int(meta["step"]), int(meta["episodes"])
+        s.checkpoint_step = s.step
         s.rows, s.last_train = list(meta["rows"]), dict(meta["last_train"])
+        s.saturation_warned = bool(meta.get("saturation_warned", False))
         self.wall_s = max(self.wall_s, float(meta["wall_s"]))  # the joint clock
         s.folder.write_metrics(s.rows)  # drop rows written after the checkpoint
 
@@ -327,6 +399,68 @@ class Trainer:
             )
         return row
 
+    def _alive(self) -> np.ndarray:
+        """``(N,)`` whether each seed is still running (has not diverged)."""
+        return np.array([s.diverged is None for s in self.seeds])
+
+    def _diverge(self, i: int, step: int, what: str) -> None:
+        """Stop seed ``i`` (the others go on): report ``what`` became non-finite at ``step``."""
+        s = self.seeds[i]
+        kept = (
+            "no checkpoint yet"
+            if s.checkpoint_step is None
+            else f"its last finite checkpoint (step {s.checkpoint_step})"
+        )
+        where = "" if s.folder is None else f"; {s.folder.path} keeps {kept} and every finished row"
+        s.diverged = (
+            f"seed {s.config.seed} diverged at step {step}: non-finite {what}{where}; fix the "
+            "cause (e.g. a smaller learning rate, or the env), then start afresh or --resume"
+        )
+        if self.num_seeds > 1:
+            tqdm.write(s.diverged, file=sys.stderr)
+
+    def _guard_host(self, active: np.ndarray, steps: np.ndarray, **arrays: np.ndarray) -> None:
+        """Stop the active seeds whose host ``arrays`` (``(N, ...)`` each) hold NaN or ±inf."""
+        for what, values in arrays.items():
+            finite = np.isfinite(values.reshape(len(values), -1)).all(axis=1)
+            for i in np.flatnonzero(active & ~finite):
+                if self.seeds[i].diverged is None:
+                    self._diverge(i, int(steps[i]) + 1, what.replace("_", " "))
+
+    def _guard_state(self, indices: list[int]) -> list[int]:
+        """Stop those of ``indices`` whose α or parameters are non-finite; return the others."""
+        if not indices or not any(s.step >= self.config.learning_starts for s in self.seeds):
+            return indices
+        codes = np.asarray(_state_guard(self.agent)(self.state))
+        for i in indices:
+            if codes[i]:
+                self._diverge(i, self.seeds[i].step, ", ".join(nonfinite_names(codes[i])))
+        return [i for i in indices if self.seeds[i].diverged is None]
+
+    def _check_saturation(self, i: int) -> None:
+        """Warn once per run (checkpointed) when seed ``i``'s critic target is clipped."""
+        s, a = self.seeds[i], self.config.agent
+        if s.saturation_warned or a.critic_loss != "ce":
+            return
+        message = saturation_warning(s.last_train, a.v_min, a.v_max)
+        if message is not None:
+            s.saturation_warned = True
+            prefix = "" if self.num_seeds == 1 else f"seed {s.config.seed}: "
+            tqdm.write(f"{prefix}{message} (step {s.step})", file=sys.stderr)
+
+    def _postfix(self, i: int) -> dict[str, str]:
+        """Progress-bar fields of seed ``i``: latest HV/EUM and the critic diagnostics."""
+        s = self.seeds[i]
+        out = {} if self.num_seeds == 1 else {"seed": str(s.config.seed)}
+        if s.rows:
+            out |= {"hv": f"{s.rows[-1]['hv']:.4g}", "eum": f"{s.rows[-1]['eum']:.4g}"}
+        t = s.last_train
+        if "target_mass_vmin" in t:
+            out["ends"] = f"{t['target_mass_vmin']:.2f}/{t['target_mass_vmax']:.2f}"
+            out["soft"] = f"{t['soft_term']:.3g}"
+            out["rho"] = f"{t['reward_term']:.3g}"
+        return out
+
     def _evaluate_shown(self, bar: tqdm, desc: str, i: int) -> dict[str, Any]:
         """:meth:`evaluate` seed ``i`` with the bar saying ``evaluating`` meanwhile."""
         who = "" if self.num_seeds == 1 else f" seed {self.seeds[i].config.seed}"
@@ -335,14 +469,6 @@ class Trainer:
             return self.evaluate(i)
         finally:
             bar.set_description_str(desc, refresh=False)
-
-    def _postfix(self, i: int) -> dict[str, str]:
-        """Progress-bar fields of seed ``i``: its seed (when there are several), HV and EUM."""
-        s = self.seeds[i]
-        out = {} if self.num_seeds == 1 else {"seed": str(s.config.seed)}
-        if s.rows:
-            out |= {"hv": f"{s.rows[-1]['hv']:.4g}", "eum": f"{s.rows[-1]['eum']:.4g}"}
-        return out
 
     def _train_s(self) -> float:
         """Seconds of this session spent outside evaluations."""
@@ -355,7 +481,7 @@ class Trainer:
         reset_seeds = []
         for i in indices:
             s = self.seeds[i]
-            if s.step >= s.next_checkpoint:
+            if s.step >= s.next_checkpoint and self._guard_state([i]):  # only a finite state
                 self.save(i)
                 s.next_checkpoint = (s.step // c.checkpoint_every + 1) * c.checkpoint_every
             reset_seeds.append(int(s.rng.integers(2**31)))
@@ -401,13 +527,13 @@ class Trainer:
                     if c.eval_at_start and s.step == 0 and not s.rows:
                         self._evaluate_shown(bar, desc, i)  # the untrained policy: first point
                 rate_restarted = False  # the ETA counts learning steps only (restart_rate)
-                while (steps < c.steps).any():
+                while (todo := (steps < c.steps) & self._alive()).any():
                     # lockstep: only the seeds at the lowest unfinished step move this tick
-                    low = steps[steps < c.steps].min()
-                    active = steps == low
+                    active = todo & (steps == steps[todo].min())
                     starting = [i for i in np.flatnonzero(active) if self.seeds[i].episode_over]
                     if starting:
                         self._start_episodes(starting)
+                        active &= self._alive()  # a diverged state is neither saved nor run
                     for i in np.flatnonzero(active):
                         s = self.seeds[i]
                         if a.preference_sampling == "step":
@@ -416,7 +542,11 @@ class Trainer:
                     random = steps < c.learning_starts
                     self.state, actions = explore(self.state, obs, prefs, random, active)
                     actions = np.asarray(actions)
+                    self._guard_host(active, steps, action_sent_to_the_env=actions)
+                    active &= self._alive()
                     next_obs, rewards, terminated, truncated = self.env.step(actions, active)
+                    self._guard_host(active, steps, reward=rewards, observation=next_obs)
+                    active &= self._alive()
                     done = terminated | truncated
                     for i in np.flatnonzero(active):
                         s = self.seeds[i]
@@ -451,15 +581,23 @@ class Trainer:
                         s.step = int(steps[i])
                         s.obs = next_obs[i]
                         s.episode_over = bool(done[i])
-                        if s.step % c.eval_every == 0 or s.step == c.steps:
+                        evaluate = s.step % c.eval_every == 0 or s.step == c.steps
+                        if learn[i] and (evaluate or s.step % DIAGNOSTICS_EVERY == 0):
+                            if code := int(metrics["nonfinite"][i]):  # the divergence guard
+                                self._diverge(i, s.step, ", ".join(nonfinite_names(code)))
+                                continue
+                            s.last_train = {k: float(metrics[k][i]) for k in _TRAIN_METRICS}
+                            self._check_saturation(i)
+                        if evaluate:
                             jax.block_until_ready(self.state)
-                            if metrics is not None and learn[i]:
-                                s.last_train = {k: float(metrics[k][i]) for k in _TRAIN_METRICS}
                             self._evaluate_shown(bar, desc, i)
-                            bar.set_postfix(self._postfix(i))
-            for i in range(n):
-                if not was_finished[i]:
+                        if evaluate or (learn[i] and s.step % DIAGNOSTICS_EVERY == 0):
+                            bar.set_postfix(self._postfix(i), refresh=False)
+            for i in self._guard_state([i for i in range(n) if not was_finished[i]]):
+                if self.seeds[i].diverged is None:
                     self.save(i)
+            if diverged := [s.diverged for s in self.seeds if s.diverged is not None]:
+                raise DivergenceError("\n".join(diverged))
         finally:
             bar.close()
             self.wall_s = self._wall()

@@ -7,6 +7,13 @@ for ``--steps`` learning steps (compiled functions already warm, evaluation
 excluded). It prints the loop's time per step and its ratio to (a) + (b):
 1.00 means the loop adds nothing; the target is within 10 %.
 
+It also prices the per-update checks: the critic diagnostics (target mass on
+the end atoms, soft and reward terms, :meth:`momba.agent.Agent.critic_target`;
+target at most 1.03) and the divergence guard's finiteness check (the
+``nonfinite`` metric; target at most 1.02). The same ``train_step`` compiled
+without them (XLA drops what no output needs) is timed interleaved with the
+real one in the same process, and the ratios are printed.
+
     python bench/train_loop.py [--env momba/Hopper-v4] [--steps 300]
 """
 
@@ -21,6 +28,37 @@ import numpy as np
 
 from momba.config import Config
 from momba.training.loop import Trainer
+
+#: The metrics of an update before the critic diagnostics existed.
+PLAIN_METRICS = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
+
+
+def checks_cost(agent, state, batch, repeats: int = 40) -> dict[str, float]:
+    """Median ms of ``train_step``: ``full``, ``no_guard`` and ``plain``, interleaved A/B/C."""
+
+    def keep(names):
+        def step(st, b):
+            st, metrics = agent.train_step(st, b)
+            return st, {k: metrics[k] for k in names}
+
+        return step
+
+    diagnostics = ("target_mass_vmin", "target_mass_vmax", "soft_term", "reward_term")
+    fns = {
+        "full": jax.jit(agent.train_step, donate_argnums=0),
+        "no_guard": jax.jit(keep(PLAIN_METRICS + diagnostics), donate_argnums=0),
+        "plain": jax.jit(keep(PLAIN_METRICS), donate_argnums=0),
+    }
+    states = {name: jax.tree_util.tree_map(lambda x: x.copy(), state) for name in fns}
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for k in range(repeats + 3):
+        for name, fn in fns.items():
+            t = time.perf_counter()
+            states[name], _ = fn(states[name], batch)
+            jax.block_until_ready(states[name])
+            if k >= 3:  # compile and warm-up
+                times[name].append(time.perf_counter() - t)
+    return {name: 1e3 * float(np.median(t)) for name, t in times.items()}
 
 
 def main() -> None:
@@ -73,6 +111,8 @@ def main() -> None:
         jax.block_until_ready(state)
         times.append(time.perf_counter() - t)
     update_ms = 1e3 * float(np.median(times))
+    single = jax.tree_util.tree_map(lambda x: x[0], state)
+    cost = checks_cost(agent, single, buffer.sample(1, config.agent.batch_size))
     # (c) the loop itself; its evaluation (at the last step) is excluded via sps
     trainer = Trainer(config, progress=False)
     result = trainer.run()[0]
@@ -83,6 +123,12 @@ def main() -> None:
     print(f"env step + explore:                {env_ms:7.2f} ms")
     print(f"training loop per step:            {loop_ms:7.2f} ms  (expected {expected_ms:.2f})")
     print(f"ratio loop / (update + env):       {loop_ms / expected_ms:7.3f}")
+    print(
+        f"update: all checks {cost['full']:.2f} ms, without the guard {cost['no_guard']:.2f} ms, "
+        f"without guard and diagnostics {cost['plain']:.2f} ms (interleaved, same process)"
+    )
+    print(f"ratio diagnostics (no_guard / plain):  {cost['no_guard'] / cost['plain']:7.3f}")
+    print(f"ratio guard (full / no_guard):         {cost['full'] / cost['no_guard']:7.3f}")
 
 
 if __name__ == "__main__":

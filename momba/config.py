@@ -388,6 +388,14 @@ _CAPQL: dict[str, Any] = {
     "agent.preference_sampling": "step",
 }
 
+#: Beyond the paper (docs/agent.md, "Critic diagnostics and momba-fast"): the same networks,
+#: categorical scalarised critic, support and target entropy, with the initial temperature in
+#: the scaled reward's units. With the paper's α₀ = 0.2 the soft term −α log π (≈ 0.7 per step
+#: on Walker2d) dwarfs the scaled reward (≈ 0.03), so the soft return sits far above v_max and
+#: the target is clipped on the top atom for tens of thousands of updates (measured).
+#: α₀ = 0.2 · (1 − γ) · v_max = 0.01 keeps the target inside the support (measured).
+_MOMBA_FAST: dict[str, Any] = {"agent.alpha_init": 0.01}
+
 #: The MLP cells of the critic-loss ablation (Fig. "critic scaling"): CAPQL's 2x256 MLP
 #: actor; the MLP critic's default width 1024 has about Momba's critic parameters.
 _MLP: dict[str, Any] = {
@@ -412,6 +420,11 @@ _PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
     "momba": (
         "the paper's Momba: SimbaV2 networks, categorical scalarised critic (the paper's defaults)",
         {},
+    ),
+    "momba-fast": (
+        "Momba whose entropy bonus fits the critic's support from the start: alpha0 0.01 "
+        "instead of 0.2 (beyond the paper, docs/agent.md)",
+        _MOMBA_FAST,
     ),
     "capql": (
         "CAPQL baseline: MLP 2x256, MSE vector critic, new preference per step, fixed alpha 0.2",

@@ -29,6 +29,10 @@ from momba.training.checkpoint import read_checkpoint_meta
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
+#: The sweeps of the paper's figures: seven tasks, ten seeds, 1M steps at full scale.
+PAPER_SWEEPS = [
+    p for p in SWEEPS if p.stem in ("main", "norm_ablation", "critic_size", "utd", "vector_critic")
+]
 
 #: Tiny networks as in conftest.tiny_config. The two envs have the same dimensions and
 #: action bounds, so all trials of a preset share compiled programs (the sweep's JAX
@@ -107,7 +111,36 @@ def cli(*argv: str) -> int:
 # ---------------------------------------------------------------- sweep files
 
 
-@pytest.mark.parametrize("path", SWEEPS, ids=[p.stem for p in SWEEPS])
+def test_every_shipped_sweep_expands_at_both_scales():
+    assert len(PAPER_SWEEPS) == 5
+    for path in SWEEPS:
+        for scale in (None, "cpu"):
+            sweep = load_sweep(path, scale=scale)
+            assert sweep.trials and all(t.config.validate() for t in sweep.trials[:10])
+
+
+def test_learning_benchmark_sweep():
+    full, cpu = (load_sweep(REPO / "sweeps/learning.yaml", scale=s) for s in (None, "cpu"))
+    envs = {"momba/Walker2d-v4", "momba/Hopper-v4", "momba/HalfCheetah-v4"}
+    for sweep in (full, cpu):
+        assert {t.config.env_id for t in sweep.trials} == envs
+        assert {t.config.seed for t in sweep.trials} == {0, 1}
+        labels = {t.config.label: t.config.algo for t in sweep.trials}
+        assert labels == {
+            "momba": "momba",
+            "momba-fast": "momba",
+            "capql": "momba",
+            "capql-mb": "capql-mb",
+        }
+        assert len(sweep.trials) == 4 * 3 * 2
+    assert {(t.config.steps, t.config.eval_every) for t in full.trials} == {(1_000_000, 50_000)}
+    assert {(t.config.eval_prefs, t.config.eval_episodes) for t in full.trials} == {(100, 5)}
+    assert {(t.config.steps, t.config.eval_every) for t in cpu.trials} == {(20_000, 5_000)}
+    assert {(t.config.eval_prefs, t.config.eval_episodes) for t in cpu.trials} == {(20, 2)}
+    assert cpu.resources["num_cpus"] == 2  # one trial at a time on a 2-core machine
+
+
+@pytest.mark.parametrize("path", PAPER_SWEEPS, ids=[p.stem for p in PAPER_SWEEPS])
 def test_shipped_sweeps_expand(path):
     full, cpu = load_sweep(path), load_sweep(path, scale="cpu")
     assert full.name == path.stem

@@ -43,20 +43,11 @@ from momba.training.checkpoint import (
     save_checkpoint,
     unflatten_state,
 )
-from momba.training.run_folder import RunFolder, check_seed_root
+from momba.training.run_folder import TRAIN_COLUMNS, RunFolder, check_seed_root
 
-_TRAIN_METRICS = (
-    "critic_loss",
-    "actor_loss",
-    "alpha",
-    "entropy",
-    "q_mean",
-    # how the critic's target sits on its support (Agent.critic_target)
-    "target_mass_vmin",
-    "target_mass_vmax",
-    "soft_term",
-    "reward_term",
-)
+#: The update metrics every metrics.csv row carries (losses, α, entropy, Q, and how the
+#: critic's target sits on its support, Agent.critic_target).
+_TRAIN_METRICS = TRAIN_COLUMNS
 #: Read the last update's metrics on the host every this many steps of a seed (and at every
 #: evaluation), for the progress bar and the saturation warning.
 DIAGNOSTICS_EVERY = 500

@@ -26,6 +26,19 @@ import numpy as np
 from momba.training.checkpoint import CHECKPOINT_NAME, FORMAT_VERSION
 from momba.training.files import atomic_savez, atomic_write
 
+#: The training columns of :data:`METRIC_COLUMNS`: the last update's metrics, as the
+#: training loop copies them from the update (the evaluation columns come first).
+TRAIN_COLUMNS = (
+    "critic_loss",
+    "actor_loss",
+    "alpha",
+    "entropy",
+    "q_mean",
+    "target_mass_vmin",
+    "target_mass_vmax",
+    "soft_term",
+    "reward_term",
+)
 #: Columns of ``metrics.csv``, in order. Losses are those of the last update before
 #: the evaluation (empty before learning starts). ``sps``: environment steps per second
 #: of training since the previous evaluation (evaluation time excluded). The last four
@@ -45,15 +58,7 @@ METRIC_COLUMNS = (
     "sps",
     "wall_s",
     "eval_s",
-    "critic_loss",
-    "actor_loss",
-    "alpha",
-    "entropy",
-    "q_mean",
-    "target_mass_vmin",
-    "target_mass_vmax",
-    "soft_term",
-    "reward_term",
+    *TRAIN_COLUMNS,
 )
 
 

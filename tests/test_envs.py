@@ -212,7 +212,7 @@ def test_ant_velocity_reads_torso_xpos_one_substep_behind_qpos() -> None:
         _, r, terminated, _, _ = env.step(a)
         c = 1 - 0.5 * np.sum(a**2)
         expected = (u.data.body("torso").xpos[:2] - before_xpos[:2]) / dt + c
-        np.testing.assert_allclose(r, expected, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(r, expected, rtol=0, atol=1e-6)  # float32 rewards
         gap = max(gap, float(np.max(np.abs((u.data.qpos[:2] - before_qpos[:2]) / dt + c - r))))
         if terminated:
             env.reset()

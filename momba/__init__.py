@@ -16,7 +16,9 @@ from typing import Any
 
 # Offscreen rendering (`momba play --video`, render_mode="rgb_array") on a headless Linux
 # machine needs MuJoCo's EGL backend, and MuJoCo reads MUJOCO_GL once, when it is imported.
-if sys.platform.startswith("linux") and "mujoco" not in sys.modules:
+# A machine with a display keeps MuJoCo's default (GLFW), so render_mode="human" still works.
+_HEADLESS = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+if sys.platform.startswith("linux") and _HEADLESS and "mujoco" not in sys.modules:
     os.environ.setdefault("MUJOCO_GL", "egl")
 
 from momba import envs  # noqa: E402, F401  (registers the environments)

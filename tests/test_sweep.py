@@ -211,7 +211,7 @@ def test_expand_orders_overrides_and_folders(tmp_path):
     ("change", "message"),
     [
         ({"sedes": 2}, "unknown key 'sedes' in sweep file s.yaml; allowed: name, description"),
-        ({"variants": ["mombaa"]}, "unknown preset 'mombaa'; allowed: momba, capql"),
+        ({"variants": ["mombaa"]}, "unknown preset 'mombaa'; allowed: momba, momba-fast, capql"),
         ({"variants": [{"preset": "momba", "lr": 1}]}, "unknown key 'lr' in variants[0]"),
         ({"variants": ["momba", "momba"]}, "variants share the label 'momba'"),
         ({"set": {"seed": 1}}, "'seed' is set by the sweep itself; use seeds:"),

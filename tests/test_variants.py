@@ -39,6 +39,7 @@ from momba.networks import HYPER_KERNEL
 from momba.networks.layers import SimbaTrunk
 from momba.training import loop
 from momba.training.loop import Trainer, build_agent
+from momba.training.run_folder import TRAIN_COLUMNS
 
 ENV_ID = "momba/Hopper-v4"  # untrained policies fall within tens of steps: fast evaluations
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -122,7 +123,7 @@ def with_stats(state: AgentState, obs_dim: int, d: int, obs_shift: float = 0.0) 
 TRAINED = ("capql", "momba-vector")
 RUN = {"steps": 300, "learning_starts": 100, "eval_every": 300, "eval_prefs": 2}
 RUN |= {"eval_episodes": 1, "buffer_size": 1000, "checkpoint_every": 300, "seed": 1}
-TRAIN_METRICS = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
+TRAIN_METRICS = TRAIN_COLUMNS  # the update's metrics a metrics.csv row carries
 
 
 class Smoke(NamedTuple):

@@ -469,10 +469,12 @@ class Trainer:
     def _start_episodes(self, indices: list[int]) -> None:
         """Episode boundary of the seeds ``indices``: checkpoint if due, then reset."""
         c, d = self.config, self.agent.reward_dim
+        due = [i for i in indices if self.seeds[i].step >= self.seeds[i].next_checkpoint]
+        due = self._guard_state(due)  # one check of every due seed; only a finite state is saved
         reset_seeds = []
         for i in indices:
             s = self.seeds[i]
-            if s.step >= s.next_checkpoint and self._guard_state([i]):  # only a finite state
+            if i in due:
                 self.save(i)
                 s.next_checkpoint = (s.step // c.checkpoint_every + 1) * c.checkpoint_every
             reset_seeds.append(int(s.rng.integers(2**31)))

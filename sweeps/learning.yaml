@@ -13,11 +13,11 @@ envs:
   - momba/HalfCheetah-v4
 seeds: 2
 steps: 1000000
-variants:
-  - momba
+variants:                  # the headline pair first: a partly finished sweep already compares them
   - momba-fast
-  - capql
   - {algo: capql-mb}
+  - momba
+  - capql
 set:                       # SPEC §4: 100 preferences x 5 episodes, every 50k steps
   eval_every: 50000
   eval_prefs: 100

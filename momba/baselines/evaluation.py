@@ -19,7 +19,6 @@ Two kinds of evaluation (SPEC §4, and the paper's protocol for multi-policy met
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -27,18 +26,22 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from momba.config import Config
-from momba.evaluation import FrontEvaluation, Policy, evaluate_front, front_metrics
+from momba.evaluation import FrontEvaluation, Policy, evaluate_front
 from momba.evaluation.preferences import equally_spaced_preferences
+from momba.training.recorder import Clock, EvaluationRecorder
 from momba.training.run_folder import RunFolder
 
 
 class Recorder:
     """Evaluates a baseline at its evaluation points and keeps/writes the results.
 
-    Time accounting follows the Momba loop: ``sps`` is environment steps per second of training
-    since the previous evaluation (the baseline's own internal evaluations, e.g. GPI-LS' corner
+    The rows and files come from momba's :class:`momba.training.recorder.EvaluationRecorder`,
+    on a :class:`momba.training.recorder.Clock` started when this recorder is made and stopped
+    while the run folder is written: ``sps`` is environment steps per second of training since
+    the previous evaluation (the baseline's own internal evaluations, e.g. GPI-LS' corner
     weights or PGMORL's population ranking, count as training time); ``wall_s`` is cumulative
-    training plus evaluation seconds; ``eval_s`` is this evaluation's seconds.
+    training plus evaluation seconds; ``eval_s`` is this evaluation's seconds (building its
+    evaluation environments included).
 
     Args:
         config: the run's config (evaluation settings, env id, seed).
@@ -60,12 +63,11 @@ class Recorder:
         self.folder = folder
         self.gamma = float(gamma)
         self.eval_prefs = equally_spaced_preferences(reward_dim, config.eval_prefs)
-        self.rows: list[dict[str, Any]] = []
-        self.front: FrontEvaluation | None = None
-        self.wall_s = 0.0
         self._batches: dict[int, Any] = {}
-        self._interval_start = time.perf_counter()
-        self._interval_step = 0
+        self.clock = Clock(count_writing=False)
+        self.recorder = EvaluationRecorder(
+            folder, self.clock, env_id=config.env_id, label=f"{config.algo} {config.env_id}"
+        )
         self.bar = tqdm(
             total=config.steps,
             disable=not progress,
@@ -73,6 +75,21 @@ class Recorder:
             desc=f"{config.algo} {config.env_id}",
             dynamic_ncols=True,
         )
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        """One metrics row per evaluation so far."""
+        return self.recorder.rows
+
+    @property
+    def front(self) -> FrontEvaluation | None:
+        """The latest evaluated front."""
+        return self.recorder.front
+
+    @property
+    def wall_s(self) -> float:
+        """Training plus evaluation seconds so far (the clock of the ``wall_s`` column)."""
+        return self.clock.wall_s()
 
     # ----------------------------------------------------------------- progress
     def tick(self, step: int) -> None:
@@ -82,7 +99,7 @@ class Recorder:
 
     def last_step(self) -> int | None:
         """Step of the latest evaluation, or ``None`` before the first."""
-        return int(self.rows[-1]["step"]) if self.rows else None
+        return self.recorder.last_step()
 
     # --------------------------------------------------------------- evaluation
     def _batch(self, size: int):
@@ -156,55 +173,18 @@ class Recorder:
         run: Callable[[], FrontEvaluation],
         eum_preferences: np.ndarray | None,
     ) -> dict[str, Any]:
-        seconds = time.perf_counter() - self._interval_start
-        sps = (step - self._interval_step) / seconds if step > self._interval_step else 0.0
-        t0 = time.perf_counter()
         desc = f"{self.config.algo} {self.config.env_id}"  # as the bar was made
-        self.bar.set_description_str(f"{desc} evaluating")  # the bar's status meanwhile
-        try:
-            front = run()
-        finally:
-            self.bar.set_description_str(desc, refresh=False)
-        eval_s = time.perf_counter() - t0
-        if eum_preferences is None:
-            metrics = front.metrics()
-        else:
-            metrics = front_metrics(front.returns, eum_preferences)
-        self.wall_s += seconds + eval_s
-        row = {
-            "step": int(step),
-            **metrics,
-            "episodes": episodes,
-            "sps": round(sps, 3),
-            "wall_s": round(self.wall_s, 3),
-            "eval_s": round(eval_s, 3),
-        }
-        self.rows.append(row)
-        self.front = front
-        if self.folder is not None:
-            from momba.envs import objective_names
-            from momba.plotting import front_title, plot_front
 
-            arrays = front.to_arrays()
-            if eum_preferences is not None:
-                arrays["eum_preferences"] = np.asarray(eum_preferences)
-            self.folder.write_front(int(step), arrays)
-            self.folder.write_metrics(self.rows)
-            plot_front(
-                front.returns,
-                front.preferences,
-                self.folder.path / "front.png",
-                title=front_title(
-                    f"{self.config.algo} {self.config.env_id}  step {step}",
-                    row["hv"],
-                    front.returns,
-                    self.config.env_id,
-                ),
-                names=objective_names(self.config.env_id, front.returns.shape[1]),
-            )
+        def shown() -> FrontEvaluation:
+            self.bar.set_description_str(f"{desc} evaluating")  # the bar's status meanwhile
+            try:
+                return run()
+            finally:
+                self.bar.set_description_str(desc, refresh=False)
+
+        row = self.recorder.record(step, shown, episodes=episodes, eum_preferences=eum_preferences)
         self.tick(step)
         self.bar.set_postfix(hv=f"{row['hv']:.4g}", eum=f"{row['eum']:.4g}")
-        self._interval_start, self._interval_step = time.perf_counter(), int(step)
         return row
 
     def close(self) -> None:

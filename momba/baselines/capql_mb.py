@@ -52,7 +52,7 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     """Train and evaluate CAPQL; see :func:`momba.baselines.train_baseline`."""
     from morl_baselines.multi_policy.capql.capql import CAPQL
 
-    from momba.training.loop import TrainResult
+    from momba.training.result import TrainResult
 
     config = prepare_config(config)
     ctor, _ = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)

@@ -437,7 +437,7 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     import json
 
     from momba.training.files import atomic_write
-    from momba.training.loop import TrainResult
+    from momba.training.result import TrainResult
 
     config = prepare_config(config)
     ppo, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)

@@ -79,7 +79,7 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     )
     from morl_baselines.multi_policy.linear_support.linear_support import LinearSupport
 
-    from momba.training.loop import TrainResult
+    from momba.training.result import TrainResult
 
     config = prepare_config(config)
     ctor, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)

@@ -146,7 +146,7 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     """Train and evaluate PGMORL; see :func:`momba.baselines.train_baseline`."""
     from morl_baselines.multi_policy.pgmorl.pgmorl import PGMORL
 
-    from momba.training.loop import TrainResult
+    from momba.training.result import TrainResult
 
     config = prepare_config(config)
     ctor, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)

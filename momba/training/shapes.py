@@ -1,0 +1,95 @@
+"""Dimensions of an environment and parameter counts of an agent, from shapes alone.
+
+:func:`env_dims` reads an MO-Gymnasium env's spaces; :func:`env_dimensions` builds the env
+to do so (and closes it); :func:`parameter_counts` counts an agent's trainable parameters
+from ``jax.eval_shape`` (nothing is computed or compiled). ``momba params`` prints them and
+a finished run's result reports them without building its agent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from momba.config import AgentConfig
+
+#: ``(obs_dim, action_low, action_high, reward_dim)`` of an environment.
+EnvDims = tuple[int, tuple[float, ...], tuple[float, ...], int]
+
+
+def env_dims(env) -> tuple[int, np.ndarray, np.ndarray, int]:
+    """``(obs_dim, action_low, action_high, reward_dim)`` of a Gymnasium MO env."""
+    obs_dim = int(np.prod(env.observation_space.shape))
+    low = np.asarray(env.action_space.low, np.float64).reshape(-1)
+    high = np.asarray(env.action_space.high, np.float64).reshape(-1)
+    reward_space = getattr(env.unwrapped, "reward_space", None)
+    if reward_space is None:
+        raise ValueError(
+            f"env {env.spec.id if env.spec else env!r} has no reward_space; allowed: "
+            "multi-objective envs (MO-Gymnasium convention)"
+        )
+    return obs_dim, low, high, int(np.prod(reward_space.shape))
+
+
+def env_dimensions(env_id: str) -> EnvDims:
+    """``(obs_dim, action_low, action_high, reward_dim)`` of ``env_id`` (built, then closed)."""
+    from momba.envs import make_env, validate_env_id
+
+    validate_env_id(env_id)
+    env = make_env(env_id)
+    try:
+        obs_dim, low, high, d = env_dims(env)
+    finally:
+        env.close()
+    return obs_dim, tuple(low.tolist()), tuple(high.tolist()), d
+
+
+#: Agent fields that never change a parameter shape; counts ignore them (cache key).
+_SHAPE_FREE = (
+    "observation_norm",
+    "weight_norm",
+    "double_q",
+    "v_min",
+    "v_max",
+    "reward_scaling",
+    "reward_scale",
+    "c_shift",
+    "gamma",
+    "tau",
+    "actor_lr",
+    "critic_lr",
+    "alpha_lr",
+    "alpha_init",
+    "target_entropy",
+    "target_entropy_per_action",
+    "batch_size",
+    "utd",
+    "preference_sampling",
+)
+_COUNT_CACHE: dict[tuple[AgentConfig, EnvDims], dict[str, int]] = {}
+
+
+def parameter_counts(agent_config: AgentConfig, dims: EnvDims) -> dict[str, int]:
+    """Trainable parameters of ``Agent(agent_config, *dims).init(0)``.
+
+    Only shapes are built (``jax.eval_shape``), so even the widest critics cost one
+    trace. Returns :meth:`momba.agent.Agent.num_params` plus ``critic``, one critic's
+    count. Configs that differ only in :data:`_SHAPE_FREE` fields share one count.
+    """
+    import jax
+
+    from momba.agent import Agent
+    from momba.config import AgentConfig
+
+    defaults = AgentConfig()
+    reduced = dataclasses.replace(agent_config, **{f: getattr(defaults, f) for f in _SHAPE_FREE})
+    key = (reduced, dims)
+    if key not in _COUNT_CACHE:
+        agent = Agent(reduced, *dims)
+        counts = agent.num_params(jax.eval_shape(agent.init, 0))
+        counts["critic"] = counts["critics"] // reduced.num_critics
+        _COUNT_CACHE[key] = counts
+    return dict(_COUNT_CACHE[key])

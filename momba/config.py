@@ -15,13 +15,12 @@ import types
 import typing
 from typing import Any, Literal
 
+from momba.algorithms import ALGOS  # the algo names: the registry keeps them
+
 Architecture = Literal["simba", "mlp"]
 CriticLoss = Literal["ce", "mse"]
 CriticOutput = Literal["scalar", "vector"]
 PreferenceSampling = Literal["episode", "step"]
-
-#: Training algorithms: momba's agent and the baselines of ``momba[baselines]``.
-ALGOS: tuple[str, ...] = ("momba", "capql-mb", "gpi-ls", "pgmorl", "dpmorl")
 DoubleQ = Literal["scalarised", "elementwise"]
 
 

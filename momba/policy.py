@@ -21,10 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from momba.algorithms import ALGORITHMS, algorithm
 from momba.evaluation.evaluator import FrontEvaluation
 
-#: Algorithms whose run folders hold a policy :func:`load_policy` can load.
-LOADABLE_ALGOS: tuple[str, ...] = ("momba",)
+#: Algorithms whose run folders hold a policy :func:`load_policy` can load (the registry's
+#: entries with a ``load``).
+LOADABLE_ALGOS: tuple[str, ...] = tuple(a.name for a in ALGORITHMS.values() if a.can("load"))
 
 #: Largest ``|sum(preference) - 1|`` :meth:`Policy.act` accepts (float32 inputs sum
 #: to 1 only up to rounding).
@@ -246,9 +248,11 @@ def _functions(agent) -> dict[str, Any]:
 
 
 def _seed_runs_hint(path: Path) -> str:
-    seeds = sorted(path.glob("seed_*/config.json"), key=lambda p: p.parent.name)
+    from momba.training.run_folder import seed_run_folders
+
+    seeds = seed_run_folders(path) if path.is_dir() else []
     if seeds:
-        return f" (it holds seed runs: load one of them, e.g. {seeds[0].parent})"
+        return f" (it holds seed runs: load one of them, e.g. {seeds[0]})"
     return ""
 
 
@@ -292,11 +296,9 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
             f"momba train{_seed_runs_hint(path)}"
         )
     config = from_dict(folder.read_config())
-    if config.algo not in LOADABLE_ALGOS:
-        raise ValueError(
-            f"{path} is a {config.algo} run (a morl-baselines policy, no momba checkpoint); "
-            f"allowed: runs of algo {', '.join(LOADABLE_ALGOS)}"
-        )
+    entry = algorithm(config.algo)
+    if not entry.can("load"):
+        entry.refuse("load", path)
     meta = read_checkpoint_meta(folder.checkpoint_path)
     kept = int(meta["step"])
     if step is not None and int(step) != kept:

@@ -21,12 +21,14 @@ import importlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from momba.algorithms import ALGORITHMS, refusal
+
 if TYPE_CHECKING:
     from momba.config import Config
-    from momba.training.loop import TrainResult
+    from momba.training.result import TrainResult
 
-#: The ``Config.algo`` values this package trains.
-BASELINE_ALGOS: tuple[str, ...] = ("capql-mb", "gpi-ls", "pgmorl", "dpmorl")
+#: The ``Config.algo`` values this package trains (the registry's baseline entries).
+BASELINE_ALGOS: tuple[str, ...] = tuple(a.name for a in ALGORITHMS.values() if a.baseline)
 
 #: The install command printed by :func:`require_extra`.
 INSTALL_HINT = 'pip install "momba[baselines]"'
@@ -98,7 +100,7 @@ def train_baseline(
             ``TRAIN_DEFAULTS``), e.g. ``{"pop_size": 4}`` for a quick PGMORL check.
 
     Returns:
-        A :class:`momba.training.loop.TrainResult` (``num_params`` counts the trainable
+        A :class:`momba.training.result.TrainResult` (``num_params`` counts the trainable
         parameters of the baseline's networks).
 
     Raises:
@@ -165,10 +167,7 @@ def resume_baseline(run_dir: str | Path) -> TrainResult:
     from momba.training.run_folder import RunFolder
 
     algo = RunFolder(run_dir).read_config().get("algo", "?")
-    raise ValueError(
-        f"{run_dir} is a {algo!r} baseline run, which keeps no checkpoint and cannot be resumed; "
-        f"start it again in a new folder with: momba train --algo {algo} --out NEW_DIR ..."
-    )
+    raise ValueError(refusal(algo, "resume", run_dir))
 
 
 __all__ = [

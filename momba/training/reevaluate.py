@@ -1,0 +1,58 @@
+"""Re-evaluating a run's latest checkpoint (``momba evaluate``).
+
+The registry's ``evaluate`` entry of momba (:data:`momba.algorithms.ALGORITHMS`): it loads
+the checkpoint's agent, evaluates it with the paper's protocol and stores the result under
+the run folder's ``evaluations/`` (:meth:`momba.training.run_folder.RunFolder.write_evaluation`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+
+def evaluate_checkpoint(
+    run_dir: str | Path,
+    *,
+    eval_prefs: int = 100,
+    eval_episodes: int = 5,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Evaluate the latest checkpoint of ``run_dir``; store and return ``{"step", **metrics}``.
+
+    Args:
+        run_dir: a momba run folder with a checkpoint.
+        eval_prefs: equally spaced evaluation preferences.
+        eval_episodes: episodes per preference.
+        seed: base seed of the evaluation episodes.
+        progress: show a progress bar.
+
+    Returns:
+        The checkpoint's step and the front's metrics, as written to
+        ``evaluations/step_<N>-p<P>-e<E>-s<S>.json`` (its raw front beside it, ``.npz``).
+    """
+    import numpy as np
+
+    from momba.agent import compiled
+    from momba.evaluation import equally_spaced_preferences, evaluate_front
+    from momba.training import loop
+    from momba.training.run_folder import RunFolder
+
+    config, agent, state, step = loop.load_agent(run_dir)
+    act = compiled(agent)["act"]
+    prefs = equally_spaced_preferences(agent.reward_dim, eval_prefs)
+    front = evaluate_front(
+        config.env_id,
+        lambda o, w: np.asarray(act(state, o, w)),
+        prefs,
+        episodes=eval_episodes,
+        seed=seed,
+        gamma=config.agent.gamma,
+        progress=progress,
+    )
+    record = {"step": step, **front.metrics()}
+    RunFolder(run_dir).write_evaluation(
+        step, eval_prefs, eval_episodes, seed, front.to_arrays(), record
+    )
+    return record

@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 
 from momba.config import Config
-from momba.training.run_folder import RunFolder
+from momba.training.run_folder import BASELINE_LOG_NAME, RunFolder
 
 #: Name of the file in the run folder that receives morl-baselines' printed output.
-LOG_NAME = "baseline.log"
+LOG_NAME = BASELINE_LOG_NAME
 
 # Config fields a baseline ignores (morl-baselines' own defaults apply instead).
 _IGNORED = ("agent", "buffer_size", "learning_starts")
@@ -123,7 +123,7 @@ def offline_session(folder: RunFolder | None, seed: int) -> Iterator[None]:
     saved = {k: os.environ.get(k) for k in ("WANDB_MODE", "WANDB_SILENT")}
     os.environ["WANDB_MODE"] = "disabled"
     os.environ["WANDB_SILENT"] = "true"
-    log_path = os.devnull if folder is None else folder.path / LOG_NAME
+    log_path = os.devnull if folder is None else folder.baseline_log_path
     try:
         with open(log_path, "a") as log, contextlib.redirect_stdout(log):
             seed_everything(seed)

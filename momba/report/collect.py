@@ -3,8 +3,10 @@
 A *run folder* is any folder under the results root holding a ``config.json``
 with a ``"momba_format"`` key; it is read with :class:`momba.training.run_folder.RunFolder`
 only (nothing is ever re-run). Runs are grouped by ``(env_id, label)``, the seeds
-of a group are ``config.seed``, and a run is *finished* when its last evaluation
-is at its configured budget ``config.steps``. Unfinished runs are left out by
+of a group are ``config.seed``, and a run is *finished* when its run folder says so
+(:meth:`momba.training.run_folder.RunFolder.state`: its checkpoint is finished at its
+budget ``config.steps``, or, without a checkpoint, its last evaluation is at that budget;
+the sweep and ``momba train --resume`` ask the same). Unfinished runs are left out by
 default (and listed); a group's *final* evaluation is the largest step that all
 of its runs evaluated.
 """
@@ -18,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from momba.training.run_folder import RunFolder
+from momba.training.run_folder import RunFolder, RunStateName
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -36,6 +38,8 @@ class Run:
         hv: ``(m,)`` hypervolume at each evaluation (objective units to the power d).
         eum: ``(m,)`` expected utility at each evaluation (objective units).
         config: the stored config dict.
+        state: the run folder's state, ``started`` or ``finished``
+            (:meth:`momba.training.run_folder.RunFolder.state`).
     """
 
     path: Path
@@ -48,6 +52,7 @@ class Run:
     hv: np.ndarray
     eum: np.ndarray
     config: dict[str, Any]
+    state: RunStateName = "started"
 
     @property
     def last_step(self) -> int | None:
@@ -56,8 +61,8 @@ class Run:
 
     @property
     def finished(self) -> bool:
-        """Whether the run evaluated at its budget."""
-        return self.last_step is not None and self.last_step >= self.budget
+        """Whether the run is finished (its run folder's :attr:`state`)."""
+        return self.state == "finished"
 
     def front(self, step: int) -> dict[str, np.ndarray] | None:
         """The raw front arrays evaluated at ``step`` (``None`` if that file is missing)."""
@@ -181,6 +186,7 @@ def read_run(path: str | Path) -> Run:
         hv=column("hv"),
         eum=column("eum"),
         config=config,
+        state=folder.state(int(config.get("steps", 0))).state,
     )
 
 

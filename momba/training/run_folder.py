@@ -7,7 +7,16 @@ Layout (format version :data:`FORMAT_VERSION`)::
       metrics.csv          one row per evaluation (see :data:`METRIC_COLUMNS`)
       fronts/step_000005000.npz   raw result of each evaluation (FrontEvaluation arrays)
       front.png            the latest front
-      checkpoint.npz       the latest checkpoint (agent, replay buffer, loop state)
+      checkpoint.npz       the latest checkpoint (agent and loop state; the commit point)
+      buffer/segment_*.npz the replay buffer of that checkpoint (momba.training.checkpoint)
+      evaluations/step_000005000-p100-e5-s0.{npz,json}   re-evaluations (momba evaluate)
+      baseline.log         a baseline's printed output (baselines only)
+
+A multi-seed run (``momba train --seeds``) is a folder of single-seed run folders
+``ROOT/seed_<k>`` (:func:`seed_folders`, :func:`seed_run_folders`).
+
+A run folder is ``new``, ``started`` or ``finished`` (:meth:`RunFolder.state`); the CLI,
+the sweep and the report all ask it.
 
 Every file is written to a temporary name and renamed into place, so a crash
 or Ctrl-C never leaves a half-written file and never loses finished results.
@@ -16,15 +25,24 @@ or Ctrl-C never leaves a half-written file and never loses finished results.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
-from momba.training.checkpoint import CHECKPOINT_NAME, FORMAT_VERSION
+from momba.algorithms import can, refusal
+from momba.training.checkpoint import CHECKPOINT_NAME, FORMAT_VERSION, read_checkpoint_meta
 from momba.training.files import atomic_savez, atomic_write
+
+#: Folder of a run folder that holds its re-evaluations (``momba evaluate``).
+EVALUATIONS_NAME = "evaluations"
+#: File of a baseline's run folder that receives the library's printed output.
+BASELINE_LOG_NAME = "baseline.log"
+#: Prefix of the seed folders of a multi-seed run: ``ROOT/seed_<k>``.
+SEED_PREFIX = "seed_"
 
 #: The training columns of :data:`METRIC_COLUMNS`: the last update's metrics, as the
 #: training loop copies them from the update (the evaluation columns come first).
@@ -66,6 +84,54 @@ class RunFolderError(ValueError):
     """A folder that cannot be used for this run."""
 
 
+#: What a run folder holds: no run yet, a run short of its steps, or a finished run.
+RunStateName = Literal["new", "started", "finished"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RunState:
+    """What a run folder holds (:meth:`RunFolder.state`).
+
+    Attributes:
+        state: ``new`` (no run yet), ``started`` (a run that has not reached its steps)
+            or ``finished``.
+        step: the step of the latest checkpoint; for a run without a checkpoint, the step
+            of its last evaluation when it is finished, else 0.
+    """
+
+    state: RunStateName
+    step: int = 0
+
+
+def seed_folder(root: str | Path, seed: int) -> Path:
+    """The run folder of seed ``seed`` of the multi-seed run in ``root``: ``root/seed_<k>``."""
+    return Path(root) / f"{SEED_PREFIX}{int(seed)}"
+
+
+def seed_of(path: str | Path) -> int | None:
+    """The seed ``k`` of a folder named ``seed_<k>``, else ``None``."""
+    name = Path(path).name
+    digits = name[len(SEED_PREFIX) :]
+    return int(digits) if name.startswith(SEED_PREFIX) and digits.isdigit() else None
+
+
+def seed_folders(root: str | Path, seeds: list[int]) -> list[Path]:
+    """The run folders of a new multi-seed run: ``root/seed_<k>`` for each seed ``k``.
+
+    Raises:
+        RunFolderError: one line, when ``root`` is a file, holds a single-seed run or holds
+            anything but ``seed_<k>`` folders (see :func:`check_seed_root`); nothing is written.
+    """
+    check_seed_root(root)
+    return [seed_folder(root, seed) for seed in seeds]
+
+
+def seed_run_folders(root: str | Path) -> list[Path]:
+    """The ``seed_<k>`` run folders (holding a ``config.json``) in ``root``, by increasing ``k``."""
+    found = [p.parent for p in Path(root).glob(f"{SEED_PREFIX}*/config.json")]
+    return sorted((p for p in found if seed_of(p) is not None), key=seed_of)
+
+
 def check_seed_root(root: str | Path) -> Path:
     """Check ``root`` can hold the ``seed_<k>`` folders of a multi-seed run (``--seeds``).
 
@@ -86,11 +152,7 @@ def check_seed_root(root: str | Path) -> Path:
             f"--out {root} already holds a single-seed momba run; {allowed} "
             f"(or continue it with --resume {root})"
         )
-    others = sorted(
-        p.name
-        for p in root.iterdir()
-        if not (p.is_dir() and p.name.startswith("seed_") and p.name[5:].isdigit())
-    )
+    others = sorted(p.name for p in root.iterdir() if not (p.is_dir() and seed_of(p) is not None))
     if others:
         raise RunFolderError(f"--out {root} already holds other files ({others[0]}); {allowed}")
     return root
@@ -125,6 +187,46 @@ class RunFolder:
     def front_path(self, step: int) -> Path:
         """File of the raw front evaluated at ``step``."""
         return self.fronts_dir / f"step_{step:09d}.npz"
+
+    @property
+    def evaluations_dir(self) -> Path:  # noqa: D102
+        return self.path / EVALUATIONS_NAME
+
+    @property
+    def baseline_log_path(self) -> Path:  # noqa: D102
+        return self.path / BASELINE_LOG_NAME
+
+    def evaluation_stem(self, step: int, prefs: int, episodes: int, seed: int) -> Path:
+        """Path without suffix of a re-evaluation: ``evaluations/step_<N>-p<P>-e<E>-s<S>``."""
+        return self.evaluations_dir / f"step_{step:09d}-p{prefs}-e{episodes}-s{seed}"
+
+    def write_evaluation(
+        self,
+        step: int,
+        prefs: int,
+        episodes: int,
+        seed: int,
+        arrays: dict[str, np.ndarray],
+        record: dict[str, Any],
+    ) -> Path:
+        """Store a re-evaluation: its raw front (``.npz``) and its metrics (``.json``, atomic).
+
+        Args:
+            step: the evaluated checkpoint's step.
+            prefs: evaluation preferences.
+            episodes: episodes per preference.
+            seed: base seed of the evaluation episodes.
+            arrays: the front's arrays (:meth:`momba.evaluation.FrontEvaluation.to_arrays`).
+            record: the JSON record (``{"step": ..., **metrics}``).
+
+        Returns:
+            The path of the ``.npz``.
+        """
+        stem = self.evaluation_stem(step, prefs, episodes, seed)
+        self.evaluations_dir.mkdir(exist_ok=True)
+        atomic_savez(stem.with_name(stem.name + ".npz"), arrays)
+        atomic_write(stem.with_name(stem.name + ".json"), json.dumps(record).encode())
+        return stem.with_name(stem.name + ".npz")
 
     # ------------------------------------------------------------------ create
     def create(
@@ -170,11 +272,8 @@ class RunFolder:
         except (OSError, ValueError, AttributeError):
             old = {}
         algo = old.get("algo", "momba") if isinstance(old, dict) else "momba"
-        if algo != "momba":
-            raise RunFolderError(
-                f"--out {self.path} already holds a {algo!r} baseline run (baselines keep no "
-                f"checkpoint and cannot be resumed); {allowed}"
-            )
+        if not can(algo, "resume"):
+            raise RunFolderError(refusal(algo, "reuse", self.path))
         if config_dict is not None and isinstance(old, dict) and old != config_dict:
             diff = sorted(k for k in {*old, *config_dict} if old.get(k) != config_dict.get(k))
             raise RunFolderError(
@@ -203,6 +302,56 @@ class RunFolder:
                 f"format {FORMAT_VERSION}"
             )
         return record["config"]
+
+    # ------------------------------------------------------------------- state
+    def state(self, steps: int | None = None) -> RunState:
+        """Whether this folder holds no run yet, a started run or a finished one.
+
+        A run is *finished* when its checkpoint says ``finished`` at ``steps`` (the trainer
+        writes that checkpoint last); a run without a checkpoint (a baseline, which keeps
+        none, or a results folder copied without its checkpoints) when its last
+        evaluation in ``metrics.csv`` is at ``steps``. Anything else with a ``config.json``
+        is *started*; a folder that is absent or holds only temporaries and empty folders
+        is *new*. Only the checkpoint's meta record is read, never its arrays.
+
+        Args:
+            steps: the run's step budget; ``None`` reads it from ``config.json``.
+
+        Raises:
+            RunFolderError: one line, for a folder that holds files but no ``config.json``,
+                or a foreign ``config.json``.
+            momba.training.checkpoint.CheckpointError: one line, for an unreadable checkpoint.
+        """
+        if not self.config_path.is_file():
+            leftovers = self._leftovers()
+            if leftovers:
+                raise RunFolderError(
+                    f"{self.path} holds {leftovers[0].name} but no config.json; allowed: a "
+                    "momba run folder or an absent/empty folder (move it away to run this trial)"
+                )
+            return RunState("new")
+        if steps is None:
+            steps = int(self.read_config().get("steps", 0))
+        if self.checkpoint_path.is_file():
+            meta = read_checkpoint_meta(self.checkpoint_path)
+            step = int(meta.get("step", 0))
+            if meta.get("finished") and step >= steps:
+                return RunState("finished", step)
+            return RunState("started", step)
+        evaluated = [r["step"] for r in self.read_metrics() if np.isfinite(r.get("step", np.nan))]
+        if evaluated and max(evaluated) >= steps:
+            return RunState("finished", int(max(evaluated)))
+        return RunState("started")
+
+    def _leftovers(self) -> list[Path]:
+        """Files here other than temporaries and empty folders (of a folder without a run)."""
+        if not self.path.is_dir():
+            return []
+        return [
+            p
+            for p in self.path.rglob("*")
+            if not (p.is_dir() or p.name.endswith(".tmp") or p.name == "config.json")
+        ]
 
     # ----------------------------------------------------------------- results
     def write_metrics(self, rows: list[dict[str, Any]]) -> None:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Any
 
 # Offscreen rendering (`momba play --video`, render_mode="rgb_array") on a headless Linux
 # machine needs MuJoCo's EGL backend, and MuJoCo reads MUJOCO_GL once, when it is imported.
@@ -25,24 +24,19 @@ from momba import envs  # noqa: E402, F401  (registers the environments)
 
 __version__ = "0.1.0"
 
+from momba._lazy import lazy_attributes  # noqa: E402
+
+#: The training API, imported on first use: public name -> the module that defines it.
 _LAZY = {
-    "train": ("momba.training.loop", "train"),
-    "resume": ("momba.training.loop", "resume"),
-    "Config": ("momba.config", "Config"),
-    "presets": ("momba.config", "presets"),
-    "preset": ("momba.config", "preset"),
-    "load_policy": ("momba.policy", "load_policy"),
-    "Policy": ("momba.policy", "Policy"),
+    "train": "momba.training.loop",
+    "resume": "momba.training.loop",
+    "Config": "momba.config",
+    "presets": "momba.config",
+    "preset": "momba.config",
+    "load_policy": "momba.policy",
+    "Policy": "momba.policy",
 }
 
 __all__ = ["__version__", "envs", *_LAZY]
 
-
-def __getattr__(name: str) -> Any:
-    """Import the training API on first use."""
-    if name in _LAZY:
-        import importlib
-
-        module, attr = _LAZY[name]
-        return getattr(importlib.import_module(module), attr)
-    raise AttributeError(f"module 'momba' has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _LAZY)

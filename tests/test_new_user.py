@@ -29,6 +29,7 @@ from momba.evaluation import (
     min_preferences,
 )
 from momba.training.checkpoint import read_checkpoint_meta, save_checkpoint
+from momba.training.hooks import Progress, restart_rate
 from momba.training.run_folder import RunFolder
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -278,7 +279,7 @@ def test_restart_rate_drops_the_warm_up_from_the_eta():
         clock[0] += 30.0  # first update: the compile
         bar.update(1)
         if restart:
-            loop.restart_rate(bar)
+            restart_rate(bar)
         for _ in range(20):  # training: 10 steps/s
             clock[0] += 1.0
             bar.update(10)
@@ -290,8 +291,8 @@ def test_restart_rate_drops_the_warm_up_from_the_eta():
     assert rates[0] != pytest.approx(10.0, rel=0.1)
 
 
-def _stub_trainer(num_seeds, seeds, seen, bar):
-    """What Trainer._evaluate_shown and Trainer._postfix read of a trainer."""
+def _stub_trainer(num_seeds, seeds):
+    """What the progress hook reads of a trainer."""
     stub = types.SimpleNamespace(num_seeds=num_seeds)
     stub.seeds = [
         types.SimpleNamespace(
@@ -299,21 +300,28 @@ def _stub_trainer(num_seeds, seeds, seen, bar):
         )
         for k in seeds
     ]
-    stub.evaluate = lambda i: seen.append(bar.desc) or {"hv": 0.0}  # the bar during the eval
     return stub
 
 
+def _shown(progress, trainer, i):
+    """The bar's description during seed ``i``'s evaluation, as the trainer calls the hook."""
+    progress.on_evaluation_start(trainer, i)
+    desc = progress.bar.desc
+    progress.on_evaluation(trainer, i, trainer.seeds[i].rows[-1])
+    return desc
+
+
 def test_bar_says_evaluating_and_which_seed():
-    seen = []
     bar = tqdm(total=10, file=io.StringIO(), desc="env x2 seeds")
-    stub = _stub_trainer(2, [4, 7], seen, bar)
-    loop.Trainer._evaluate_shown(stub, bar, "env x2 seeds", 1)
-    assert seen == ["env x2 seeds evaluating seed 7"] and bar.desc == "env x2 seeds"
-    assert loop.Trainer._postfix(stub, 1) == {"seed": "7", "hv": "12.5", "eum": "1.25"}
-    seen.clear()
+    progress = Progress()
+    progress.bar, progress.desc = bar, "env x2 seeds"
+    stub = _stub_trainer(2, [4, 7])
+    assert _shown(progress, stub, 1) == "env x2 seeds evaluating seed 7"
+    assert bar.desc == "env x2 seeds"
+    assert Progress.postfix(stub, 1) == {"seed": "7", "hv": "12.5", "eum": "1.25"}
     bar.set_description_str("env")
-    loop.Trainer._evaluate_shown(_stub_trainer(1, [0], seen, bar), bar, "env", 0)
-    assert seen == ["env evaluating"] and bar.desc == "env"
+    progress.desc = "env"
+    assert _shown(progress, _stub_trainer(1, [0]), 0) == "env evaluating" and bar.desc == "env"
     bar.close()
 
 

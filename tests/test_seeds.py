@@ -5,10 +5,10 @@ import argparse
 import numpy as np
 import pytest
 from conftest import tiny_config
+from test_training import InterruptAt
 
 from momba.cli import main, parse_seeds
 from momba.config import parse_seeds as config_seeds
-from momba.training import loop
 from momba.training.checkpoint import load_checkpoint
 from momba.training.loop import Trainer, resume_seeds, seed_folders, train, train_seeds
 from momba.training.run_folder import RunFolder
@@ -67,34 +67,13 @@ def test_two_seeds_together_equal_each_seed_alone(tiny, two_seeds):
         assert result.run_dir == out
 
 
-def test_interrupted_seeds_resume_from_their_own_checkpoints(
-    tiny, tmp_path, monkeypatch, two_seeds
-):
+def test_interrupted_seeds_resume_from_their_own_checkpoints(tiny, tmp_path, two_seeds):
     reference = two_seeds[1]
 
-    real_make_env = loop.make_batched_env
-    calls = {"n": 0}
-
-    def make_interrupting_env(env_id, num_envs):
-        env = real_make_env(env_id, num_envs)
-        if num_envs != 2:  # the evaluation env
-            return env
-        step = env.step
-
-        def interrupting_step(*args):
-            calls["n"] += 1
-            if calls["n"] == 333:  # after the step-200 evaluation, mid-episode for both seeds
-                raise KeyboardInterrupt
-            return step(*args)
-
-        env.step = interrupting_step
-        return env
-
     outs = seed_folders(tmp_path / "run", [3, 4])
-    monkeypatch.setattr(loop, "make_batched_env", make_interrupting_env)
+    # after the step-200 evaluation, mid-episode for both seeds
     with pytest.raises(KeyboardInterrupt):
-        train_seeds(tiny(), [3, 4], outs, progress=False)
-    monkeypatch.setattr(loop, "make_batched_env", real_make_env)
+        train_seeds(tiny(), [3, 4], outs, progress=False, hooks=[InterruptAt(333)])
     steps = [load_checkpoint(RunFolder(out).checkpoint_path)[1]["step"] for out in outs]
     # each seed checkpointed at its own episode boundary: the resumed run must catch one up
     assert steps[0] != steps[1] and all(0 < s < 333 for s in steps), steps

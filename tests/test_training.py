@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from momba.training import loop
+from momba.training.hooks import Hook
 from momba.training.loop import resume, train
 from momba.training.run_folder import METRIC_COLUMNS, RunFolder
 
@@ -41,32 +41,26 @@ def test_run_folder_contents(tiny, tmp_path):
     assert folder.checkpoint_path.is_file()
 
 
-def test_resume_after_interrupt_is_identical(tiny, tmp_path, monkeypatch):
+class InterruptAt(Hook):
+    """Ctrl-C as the trainer's ``tick``-th environment step happens (1-based)."""
+
+    def __init__(self, tick: int):
+        self.tick, self.ticks = tick, 0
+
+    def on_transition(self, trainer, tick):
+        self.ticks += 1
+        if self.ticks == self.tick:
+            raise KeyboardInterrupt
+
+
+def test_resume_after_interrupt_is_identical(tiny, tmp_path):
     reference = train(tiny(), tmp_path / "ref", progress=False)
 
     out = tmp_path / "run"
-    real_make_env = loop.make_batched_env
-    calls = {"n": 0}
-
-    def make_interrupting_env(env_id, num_envs):
-        env = real_make_env(env_id, num_envs)
-        if num_envs > 1:  # the evaluation env
-            return env
-        step = env.step
-
-        def interrupting_step(*args):
-            calls["n"] += 1
-            if calls["n"] == 333:  # mid-episode, after an evaluation and checkpoints
-                raise KeyboardInterrupt
-            return step(*args)
-
-        env.step = interrupting_step
-        return env
-
-    monkeypatch.setattr(loop, "make_batched_env", make_interrupting_env)
+    interrupt = InterruptAt(333)  # mid-episode, after an evaluation and checkpoints
     with pytest.raises(KeyboardInterrupt):
-        train(tiny(), out, progress=False)
-    monkeypatch.setattr(loop, "make_batched_env", real_make_env)
+        train(tiny(), out, progress=False, hooks=[interrupt])
+    assert interrupt.ticks == 333
     assert RunFolder(out).checkpoint_path.is_file()
     resumed = resume(out, progress=False)
     assert comparable(resumed.rows) == comparable(reference.rows)

@@ -37,7 +37,7 @@ from momba.envs import make_env
 from momba.evaluation import evaluate_front
 from momba.networks import HYPER_KERNEL
 from momba.networks.layers import SimbaTrunk
-from momba.training import loop
+from momba.training.hooks import Hook
 from momba.training.loop import Trainer, build_agent
 from momba.training.run_folder import TRAIN_COLUMNS
 
@@ -137,16 +137,6 @@ class Smoke(NamedTuple):
     act: Any = None
 
 
-def _fast_compiled(agent: Agent) -> dict[str, Any]:
-    """The agent's pure functions as the loop calls them, compiled with :data:`FAST`."""
-    return {
-        "explore": jax.jit(agent.explore, static_argnames="random", compiler_options=FAST),
-        "observe_reward": jax.jit(agent.observe_reward, compiler_options=FAST),
-        "train_step": jax.jit(agent.train_step, donate_argnums=0, compiler_options=FAST),
-        "act": jax.jit(agent.act, compiler_options=FAST),
-    }
-
-
 @dataclasses.dataclass(frozen=True)
 class Trained:
     """What a finished one-seed :class:`Trainer` run leaves: its seed's state and records."""
@@ -159,16 +149,24 @@ class Trained:
     buffer: Any
 
 
+class FastEvaluation(Hook):
+    """Evaluates with the fast-compiled ``act``; keeps the one seed's state and records."""
+
+    def on_start(self, trainer):
+        trainer.act = jax.jit(trainer.agent.act, compiler_options=FAST)
+
+    def on_end(self, trainer):
+        s = trainer.seeds[0]
+        state = seed_slice(trainer.state, 0)
+        self.trained = Trained(trainer.agent, state, s.rows, s.last_train, s.front, s.buffer)
+
+
 @functools.cache
 def trained(name: str) -> Trained:
     """A finished 300-step run of preset ``name`` (tiny networks, in memory)."""
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(loop, "compiled", _fast_compiled)  # its fast-compiled `act` evaluates
-        trainer = Trainer(tiny(name, **RUN), progress=False)
-        trainer.run()
-    seed = trainer.seeds[0]
-    state = seed_slice(trainer.state, 0)
-    return Trained(trainer.agent, state, seed.rows, seed.last_train, seed.front, seed.buffer)
+    keep = FastEvaluation()
+    Trainer(tiny(name, **RUN), progress=False, hooks=[keep]).run()
+    return keep.trained
 
 
 @functools.cache

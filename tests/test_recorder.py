@@ -1,0 +1,62 @@
+"""The one evaluation recorder: its row, files and clock (momba's loop and the baselines')."""
+
+import time
+
+import numpy as np
+import pytest
+
+from momba.evaluation import FrontEvaluation, equally_spaced_preferences, front_metrics
+from momba.training.recorder import Clock, EvaluationRecorder
+from momba.training.run_folder import METRIC_COLUMNS, RunFolder
+
+RETURNS = np.array([[1.0, 2.0], [2.0, 1.0]])
+
+
+def front(seconds: float = 0.0) -> FrontEvaluation:
+    time.sleep(seconds)
+    prefs = equally_spaced_preferences(2, 2)
+    return FrontEvaluation(prefs, RETURNS, RETURNS[:, None, :], np.ones((2, 1), int))
+
+
+def test_clock_splits_training_evaluation_and_writing():
+    for count_writing in (True, False):
+        clock = Clock(wall_s=100.0, count_writing=count_writing)
+        with clock.evaluation() as timed:
+            time.sleep(0.2)
+        with clock.writing():
+            time.sleep(0.2)
+        assert timed.seconds >= 0.2
+        train_s, wall_s = clock.train_s(), clock.wall_s()
+        assert wall_s - 100.0 == pytest.approx(train_s + timed.seconds, abs=1e-3)
+        if count_writing:  # writing is training time
+            assert train_s >= 0.2 and wall_s >= 100.4
+        else:  # off the clock
+            assert train_s < 0.1 and wall_s < 100.0 + timed.seconds + 0.1
+
+
+def test_recorder_writes_row_front_csv_and_plot(tmp_path):
+    folder = RunFolder(tmp_path / "run")
+    rows = [{"step": 0, "hv": 1.0, "eum": 1.0}]  # a resumed run's rows: appended in place
+    recorder = EvaluationRecorder(
+        folder, Clock(), env_id="momba/Hopper-v4", label="momba/Hopper-v4  seed 3", rows=rows
+    )
+    row = recorder.record(50, lambda: front(0.05), episodes=4, train={"alpha": 0.5})
+    assert recorder.rows is rows and rows[-1] is row and recorder.last_step() == 50
+    assert list(row) == [*METRIC_COLUMNS[:9], "alpha"]  # metrics.csv's order
+    assert row["step"] == 50 and row["hv"] == 3.0 and row["episodes"] == 4 and row["alpha"] == 0.5
+    assert row["sps"] > 0 and row["eval_s"] >= 0.05 and row["wall_s"] >= row["eval_s"]
+    assert [r["step"] for r in folder.read_metrics()] == [0, 50]
+    np.testing.assert_array_equal(folder.read_front(50)["returns"], RETURNS)
+    assert (folder.path / "front.png").stat().st_size > 1000
+    # a population's front: EUM over the standard preferences, stored beside it
+    weights = np.array([[0.9, 0.1], [0.2, 0.8], [0.5, 0.5]])
+    row = recorder.record(60, front, episodes=None, eum_preferences=weights)
+    assert row["eum"] == pytest.approx(front_metrics(RETURNS, weights)["eum"])
+    assert row["episodes"] is None and "alpha" not in row
+    np.testing.assert_array_equal(folder.read_front(60)["eum_preferences"], weights)
+
+
+def test_in_memory_recorder_writes_nothing(tmp_path):
+    recorder = EvaluationRecorder(None, Clock(), env_id="momba/Hopper-v4", label="x")
+    row = recorder.record(0, front, episodes=0)
+    assert row["sps"] == 0.0 and recorder.rows == [row] and recorder.front.returns.shape == (2, 2)

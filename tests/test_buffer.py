@@ -70,20 +70,34 @@ def test_samples_equal_the_two_copy_buffer(capacity):
     np.testing.assert_array_equal(ours.next_obs(rows), reference.data["next_obs"][: ours.size])
 
 
-def test_checkpoint_round_trip_restores_links_exactly():
+def test_rows_round_trip_restores_links_exactly():
+    """What a checkpoint stores (segments of rows, counters) restores every link."""
     transitions = recorded_transitions(300, seed=1)
     full = ReplayBuffer(128, 11, 3, 2, seed=2)
     for t in transitions:
         full.add(*t)
-    state = full.state_dict()
-    assert state["arrays"]["buffer/next_obs"].shape == (128, 11)  # format-1 layout on disk
+    positions = full.positions(128)  # oldest first: the ring has wrapped
+    assert positions[0] == full.cursor and positions[-1] == full.newest
     restored = ReplayBuffer(128, 11, 3, 2, seed=99)
-    restored.load_state_dict(state["arrays"], state["meta"])
+    restored.clear()
+    previous = None
+    for start in range(0, 128, 50):  # segments of 50 rows, the last one shorter
+        segment = full.rows(positions[start : start + 50])
+        assert len(segment["ended"]) == len(segment["final_obs"])
+        restored.put_rows(positions[start : start + 50], segment)
+        if previous is not None:
+            restored.join(*previous)
+        previous = (int(positions[min(start + 50, 128) - 1]), segment["last_next_obs"])
+    restored.set_counters(**full.counters(), pending=previous[1])
+    assert restored.added == 300 and (restored.size, restored.cursor) == (128, 300 % 128)
+    rows = np.arange(128)
+    np.testing.assert_array_equal(full.next_obs(rows), restored.next_obs(rows))
     for t in transitions[:57]:  # keep adding after the restore: links must continue
         full.add(*t)
         restored.add(*t)
     for a, b in zip(full.sample(3, 50), restored.sample(3, 50), strict=True):
         np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(full.next_obs(rows), restored.next_obs(rows))
 
 
 def test_negative_zero_and_nan_are_kept_bit_for_bit():

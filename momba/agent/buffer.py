@@ -55,6 +55,7 @@ class ReplayBuffer:
         self._reset_links()
         self.size = 0
         self.cursor = 0
+        self.added = 0  # transitions added so far (a checkpoint writes those since the last)
         self.rng = np.random.Generator(np.random.PCG64(seed))
 
     def _reset_links(self) -> None:
@@ -105,6 +106,7 @@ class ReplayBuffer:
         self.pending[:] = next_obs
         self.cursor = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
+        self.added += 1
 
     # -------------------------------------------------------------- sampling
     def next_obs(self, idx: np.ndarray) -> np.ndarray:
@@ -139,41 +141,120 @@ class ReplayBuffer:
         return int(sum(a.nbytes for a in arrays))
 
     # ------------------------------------------------------------ checkpoint
-    def state_dict(self) -> dict[str, Any]:
-        """Arrays (filled part only) and scalars needed to restore the buffer exactly.
+    #: Per-row fields of a stored chunk (:meth:`rows`), besides the kept final observations.
+    ROW_FIELDS = ("obs", "action", "reward", "terminated", "preference")
 
-        The arrays are the checkpoint layout of format 1: one row per transition with
-        ``obs`` and ``next_obs`` written out in full.
+    def row_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Shape of one row of each of :data:`ROW_FIELDS` (all float32)."""
+        return {"obs": (self.obs_dim,)} | {k: v.shape[1:] for k, v in self.data.items()}
+
+    def positions(self, count: int) -> np.ndarray:
+        """Ring rows of the latest ``count`` transitions (``count <= size``), oldest first."""
+        if not 0 <= count <= self.size:
+            raise ValueError(f"count={count} is invalid; allowed: 0 to size={self.size}")
+        return (self.cursor - count + np.arange(count)) % self.capacity
+
+    def rows(self, positions: np.ndarray) -> dict[str, np.ndarray]:
+        """Consecutive transitions at ring rows ``positions`` (:meth:`positions`), as arrays.
+
+        For a checkpoint segment. Besides :data:`ROW_FIELDS`: ``ended`` (int32, indices
+        into ``positions`` but the last, of the rows whose next observation is a kept final
+        one, see the module docstring), ``final_obs`` (those final observations, in that
+        order) and ``last_next_obs``, the next observation of the last row (:attr:`pending`
+        for the newest). Whether the last row continues into the row after it is decided by
+        :meth:`join` when the buffer is read back, by the same rule as :meth:`add`.
         """
-        rows = np.arange(self.size)
-        arrays = {
-            "buffer/obs": self.obs[: self.size],
-            "buffer/action": self.data["action"][: self.size],
-            "buffer/reward": self.data["reward"][: self.size],
-            "buffer/next_obs": self.next_obs(rows),
-            "buffer/terminated": self.data["terminated"][: self.size],
-            "buffer/preference": self.data["preference"][: self.size],
+        positions = np.asarray(positions, np.int64)
+        slots = self.final_slot[positions[:-1]]
+        ended = np.flatnonzero(slots >= 0)
+        return {
+            "obs": self.obs[positions],
+            **{k: v[positions] for k, v in self.data.items()},
+            "ended": ended.astype(np.int32),
+            "final_obs": self.finals[slots[ended]],
+            "last_next_obs": self.next_obs(positions[-1:])[0],
         }
-        meta = {"size": self.size, "cursor": self.cursor, "rng": self.rng.bit_generator.state}
-        return {"arrays": arrays, "meta": meta}
 
-    def load_state_dict(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Inverse of :meth:`state_dict`."""
-        size, cursor = int(meta["size"]), int(meta["cursor"])
-        shapes = {"obs": (self.obs_dim,), "next_obs": (self.obs_dim,)}
-        shapes |= {k: v.shape[1:] for k, v in self.data.items()}
-        for k, shape in shapes.items():
-            src = arrays[f"buffer/{k}"]
-            if src.shape != (size, *shape):
-                raise ValueError(
-                    f"checkpoint buffer field {k} has shape {src.shape}; allowed: "
-                    f"({size}, *{shape})"
-                )
+    def clear(self) -> None:
+        """Forget every row (the generator keeps its state); :meth:`put_rows` refills."""
         self._reset_links()
+        self.size = self.cursor = self.added = 0
+
+    def put_rows(self, positions: np.ndarray, arrays: dict[str, np.ndarray]) -> None:
+        """Inverse of :meth:`rows` but ``last_next_obs`` (see :meth:`join`), after :meth:`clear`.
+
+        Shapes are the caller's to check (:meth:`row_shapes`).
+        """
+        positions = np.asarray(positions, np.int64)
+        self.obs[positions] = arrays["obs"]
+        for k, v in self.data.items():
+            v[positions] = arrays[k]
+        for j, final in zip(arrays["ended"], arrays["final_obs"], strict=True):
+            row = int(positions[int(j)])
+            self._release(row)
+            self._store_final(row, final)
+
+    def join(self, row: int, next_obs: np.ndarray) -> None:
+        """Link ring row ``row`` to the row after it, or keep ``next_obs`` as its final one.
+
+        The rule of :meth:`add`: they continue iff ``next_obs`` is the following row's
+        observation bit for bit.
+        """
+        following = self.obs[(row + 1) % self.capacity]
+        self._release(row)
+        if not _same_bits(np.asarray(next_obs, np.float32), following):
+            self._store_final(row, np.asarray(next_obs, np.float32))
+
+    def set_counters(
+        self, size: int, cursor: int, added: int, pending: np.ndarray, rng: dict[str, Any]
+    ) -> None:
+        """Finish a restore (after :meth:`put_rows` and :meth:`join`).
+
+        Args:
+            size: rows filled.
+            cursor: row of the next add.
+            added: transitions added so far.
+            pending: the newest row's next observation.
+            rng: the sampling generator's ``bit_generator.state``.
+        """
+        self.size, self.cursor, self.added = int(size), int(cursor), int(added)
+        self.pending[:] = pending
+        self.rng.bit_generator.state = rng
+
+    def counters(self) -> dict[str, Any]:
+        """The JSON-able part of :meth:`set_counters` (everything but ``pending``)."""
+        return {
+            "size": self.size,
+            "cursor": self.cursor,
+            "added": self.added,
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_format1(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        """Restore from a format-1 checkpoint.
+
+        Format 1 held ``buffer/<field>`` arrays of the filled rows, ``next_obs`` written out
+        in full, and ``meta`` ``{"size", "cursor", "rng"}``. The links are rebuilt by
+        comparing each ``next_obs`` with the following row's observation bit for bit, as
+        :meth:`add` does.
+
+        Raises:
+            ValueError: one line, for a field of the wrong shape.
+        """
+        size, cursor = int(meta["size"]), int(meta["cursor"])
+        shapes = {"next_obs": (self.obs_dim,), **self.row_shapes()}
+        for k, shape in shapes.items():
+            src = arrays.get(f"buffer/{k}")
+            got = None if src is None else src.shape
+            if got != (size, *shape):
+                raise ValueError(
+                    f"checkpoint buffer field {k} has shape {got}; allowed: ({size}, *{shape})"
+                )
+        self.clear()
         for k in self.data:
             self.data[k][:size] = arrays[f"buffer/{k}"]
         self.obs[:size] = arrays["buffer/obs"]
-        self.size, self.cursor = size, cursor
+        self.size, self.cursor, self.added = size, cursor, size
         if size:
             next_obs = np.asarray(arrays["buffer/next_obs"], np.float32)
             rows = np.arange(size)

@@ -14,11 +14,21 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from momba.config import AgentConfig
+from momba._lazy import lazy_attributes
 
-#: ``(obs_dim, action_low, action_high, reward_dim)`` of an environment.
-EnvDims = tuple[int, tuple[float, ...], tuple[float, ...], int]
+if TYPE_CHECKING:
+    from momba.algorithms import Algorithm
+
+# ``momba params``' counting lives in momba.training.shapes (imported on first use: the
+# command line starts without JAX); these names stay reachable here.
+__getattr__ = lazy_attributes(
+    __name__,
+    {
+        "EnvDims": "momba.training.shapes",
+        "env_dimensions": "momba.training.shapes",
+        "parameter_counts": "momba.training.shapes",
+    },
+)
 
 #: The embedded default of ``momba train`` (CLI defaults; the paper's runs pass --steps 1000000).
 DEMO = {
@@ -116,6 +126,12 @@ def _train_parser(sub) -> None:
         "config (training flags are refused; a finished run is left as it is)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--tensorboard",
+        action="store_true",
+        help="also log the metrics.csv columns as TensorBoard scalars in each run folder's "
+        'tensorboard/ (momba runs; needs pip install "momba[tensorboard]")',
+    )
 
 
 def _evaluate_parser(sub) -> None:
@@ -209,17 +225,19 @@ def build_config(args: argparse.Namespace):
 
 def _resume_dirs(path: Path) -> list[Path]:
     """The run folders ``--resume PATH`` continues: PATH itself, or its ``seed_<k>`` runs."""
+    from momba.training.run_folder import RunFolder, seed_run_folders
+
     if not path.exists():
         raise ValueError(f"--resume {path} does not exist; allowed: a momba run folder")
-    if (path / "config.json").is_file():
+    if RunFolder(path).config_path.is_file():
         return [path]
-    seeds = sorted(path.glob("seed_*/config.json"), key=lambda p: int(p.parent.name[5:]))
+    seeds = seed_run_folders(path)
     if not seeds:
         raise ValueError(
             f"--resume {path} is not a momba run folder; allowed: a folder with config.json "
             "or with seed_<k> run folders"
         )
-    return [p.parent for p in seeds]
+    return seeds
 
 
 #: ``momba train`` defaults other than DEMO's: a flag that differs was given on the command line.
@@ -265,18 +283,28 @@ def _summary(result) -> str:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from momba.training.loop import resume_seeds, seed_folders, train_seeds
+    from momba.algorithms import algorithm
+    from momba.config import from_dict
+    from momba.training.run_folder import RunFolder, seed_folders
 
     progress = not args.no_progress
+    hooks = []
+    if args.tensorboard:
+        from momba.training.tensorboard_log import TensorBoard
+
+        hooks.append(TensorBoard())
     if args.resume is not None:
         conflicts = _resume_conflicts(args)
         if conflicts:
             raise ValueError(
                 f"{', '.join(conflicts)} cannot be used with --resume {args.resume}, which "
-                "continues the run with its stored config; allowed with --resume: --no-progress "
+                "continues the run with its stored config; allowed with --resume: --no-progress, "
+                "--tensorboard "
                 "(to train longer or differently, start a new run with --out NEW_DIR)"
             )
-        results = resume_seeds(_resume_dirs(args.resume), progress=progress)
+        dirs = _resume_dirs(args.resume)
+        stored = from_dict(RunFolder(dirs[0]).read_config())
+        results = algorithm(stored.algo).resume_runs(dirs, progress=progress, hooks=hooks)
     else:
         from momba.envs import num_objectives, validate_env_id
         from momba.evaluation.preferences import check_num_preferences
@@ -295,22 +323,23 @@ def _cmd_train(args: argparse.Namespace) -> int:
             name = config.env_id.replace("/", "-")
             tag = f"s{config.seed}" if args.seeds is None else f"s{seeds[0]}-{seeds[-1]}"
             out = Path("runs") / f"{name}-{args.preset}-{tag}-{time.strftime('%Y%m%d-%H%M%S')}"
-        if config.algo != "momba":
-            if args.seeds is not None:
-                raise ValueError(f"--seeds is for --algo momba; run {config.algo} once per seed")
-            from momba.baselines import train_baseline
-
-            results = [train_baseline(config, out, progress=progress)]
-        else:
-            outs = [out] if args.seeds is None else seed_folders(out, seeds)
-            results = train_seeds(config, seeds, outs, progress=progress)
+        entry = algorithm(config.algo)
+        if args.seeds is not None and not entry.seeds_together:
+            entry.refuse("seeds", out)
+        outs = [out] if args.seeds is None else seed_folders(out, seeds)
+        results = entry.train_runs(config, seeds, outs, progress=progress, hooks=hooks)
     for result in results:
         print(_summary(result))
     return 0
 
 
-def _check_evaluate(args: argparse.Namespace) -> None:
-    """Everything ``momba evaluate`` can check from the folder's JSON and its flags alone."""
+def _check_evaluate(args: argparse.Namespace) -> Algorithm:
+    """Everything ``momba evaluate`` can check from the folder's JSON and its flags alone.
+
+    Returns:
+        The registry entry of the run's algorithm (it can re-evaluate the run).
+    """
+    from momba.algorithms import algorithm
     from momba.config import from_dict
     from momba.envs import num_objectives
     from momba.evaluation.preferences import check_num_preferences
@@ -319,12 +348,9 @@ def _check_evaluate(args: argparse.Namespace) -> None:
 
     folder = RunFolder(args.run_dir)
     config = from_dict(folder.read_config())
-    if config.algo != "momba":
-        raise ValueError(
-            f"{args.run_dir} is a {config.algo!r} baseline run: baselines keep no checkpoint and "
-            f"are not re-evaluated (their evaluated fronts are in {folder.fronts_dir}); "
-            "allowed: a momba run folder"
-        )
+    entry = algorithm(config.algo)
+    if not entry.can("evaluate"):
+        entry.refuse("evaluate", args.run_dir)
     if args.eval_episodes < 1:
         raise ValueError(
             f"--eval-episodes {args.eval_episodes} is invalid; allowed: an integer >= 1"
@@ -335,38 +361,21 @@ def _check_evaluate(args: argparse.Namespace) -> None:
         args.eval_prefs, num_objectives(config.env_id), "--eval-prefs", config.env_id
     )
     read_checkpoint_meta(folder.checkpoint_path)
+    return entry
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
-    import numpy as np
-
-    from momba.agent import compiled
-    from momba.evaluation import equally_spaced_preferences, evaluate_front
-    from momba.training.files import atomic_savez, atomic_write
-    from momba.training.loop import load_agent
-
-    _check_evaluate(args)  # cheap checks: before the agent is built or anything compiles
-    config, agent, state, step = load_agent(args.run_dir)
-    act = compiled(agent)["act"]
-    prefs = equally_spaced_preferences(agent.reward_dim, args.eval_prefs)
-    front = evaluate_front(
-        config.env_id,
-        lambda o, w: np.asarray(act(state, o, w)),
-        prefs,
-        episodes=args.eval_episodes,
+    entry = _check_evaluate(args)  # cheap checks: before the agent is built or anything compiles
+    record = entry.entry("evaluate", args.run_dir)(
+        args.run_dir,
+        eval_prefs=args.eval_prefs,
+        eval_episodes=args.eval_episodes,
         seed=args.seed,
-        gamma=config.agent.gamma,
         progress=not args.no_progress,
     )
-    metrics = front.metrics()
-    out_dir = Path(args.run_dir) / "evaluations"
-    out_dir.mkdir(exist_ok=True)
-    stem = f"step_{step:09d}-p{args.eval_prefs}-e{args.eval_episodes}-s{args.seed}"
-    atomic_savez(out_dir / f"{stem}.npz", front.to_arrays())
-    atomic_write(out_dir / f"{stem}.json", json.dumps({"step": step, **metrics}).encode())
-    print(json.dumps({"step": step, **metrics}))
+    print(json.dumps(record))
     return 0
 
 
@@ -406,70 +415,6 @@ def _params_parser(sub) -> None:
     p.add_argument("--markdown", action="store_true", help="print Markdown tables")
 
 
-def env_dimensions(env_id: str) -> EnvDims:
-    """``(obs_dim, action_low, action_high, reward_dim)`` of ``env_id`` (built, then closed)."""
-    from momba.envs import make_env, validate_env_id
-    from momba.training.loop import env_dims
-
-    validate_env_id(env_id)
-    env = make_env(env_id)
-    try:
-        obs_dim, low, high, d = env_dims(env)
-    finally:
-        env.close()
-    return obs_dim, tuple(low.tolist()), tuple(high.tolist()), d
-
-
-#: Agent fields that never change a parameter shape; counts ignore them (cache key).
-_SHAPE_FREE = (
-    "observation_norm",
-    "weight_norm",
-    "double_q",
-    "v_min",
-    "v_max",
-    "reward_scaling",
-    "reward_scale",
-    "c_shift",
-    "gamma",
-    "tau",
-    "actor_lr",
-    "critic_lr",
-    "alpha_lr",
-    "alpha_init",
-    "target_entropy",
-    "target_entropy_per_action",
-    "batch_size",
-    "utd",
-    "preference_sampling",
-)
-_COUNT_CACHE: dict[tuple[AgentConfig, EnvDims], dict[str, int]] = {}
-
-
-def parameter_counts(agent_config: AgentConfig, dims: EnvDims) -> dict[str, int]:
-    """Trainable parameters of ``Agent(agent_config, *dims).init(0)``.
-
-    Only shapes are built (``jax.eval_shape``), so even the widest critics cost one
-    trace. Returns :meth:`momba.agent.Agent.num_params` plus ``critic``, one critic's
-    count. Configs that differ only in :data:`_SHAPE_FREE` fields share one count.
-    """
-    import dataclasses
-
-    import jax
-
-    from momba.agent import Agent
-    from momba.config import AgentConfig
-
-    defaults = AgentConfig()
-    reduced = dataclasses.replace(agent_config, **{f: getattr(defaults, f) for f in _SHAPE_FREE})
-    key = (reduced, dims)
-    if key not in _COUNT_CACHE:
-        agent = Agent(reduced, *dims)
-        counts = agent.num_params(jax.eval_shape(agent.init, 0))
-        counts["critic"] = counts["critics"] // reduced.num_critics
-        _COUNT_CACHE[key] = counts
-    return dict(_COUNT_CACHE[key])
-
-
 def _table(headers: list[str], rows: list[list[str]], markdown: bool) -> str:
     """Rows as a Markdown pipe table or as aligned plain text (first column left-aligned)."""
     if markdown:
@@ -499,6 +444,7 @@ def parameter_report(
     """
     from momba.config import CRITIC_SIZE_GRID, preset, presets
     from momba.envs import MOMBA_ENV_IDS
+    from momba.training.shapes import env_dimensions, parameter_counts
 
     env_ids = list(env_ids or MOMBA_ENV_IDS)
     names = list(preset_names or presets())

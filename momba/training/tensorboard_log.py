@@ -1,0 +1,89 @@
+"""Optional TensorBoard logging of a momba run (``momba train --tensorboard``).
+
+:class:`TensorBoard` is one more :class:`momba.training.hooks.Hook`: every metrics row becomes
+TensorBoard scalars, one tag per ``metrics.csv`` column (empty cells are skipped), at the row's
+step, in an event folder ``tensorboard/`` inside each seed's run folder. ``metrics.csv`` stays
+the source of truth: the event folder is rewritten from the run's rows whenever a run starts or
+resumes, so it holds exactly the rows the CSV holds. View it with
+``tensorboard --logdir RUN`` (several seeds: the ``seed_<k>`` folders are TensorBoard runs).
+
+Needs the ``tensorboard`` package (``pip install "momba[tensorboard]"``); it is imported only
+when the hook starts.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from momba.training.hooks import Hook
+from momba.training.run_folder import METRIC_COLUMNS
+
+if TYPE_CHECKING:
+    from momba.training.loop import Trainer
+
+#: The event folder inside each run folder.
+TENSORBOARD_DIR = "tensorboard"
+
+
+def scalar_columns(row: dict[str, Any]) -> dict[str, float]:
+    """One metrics row as scalars: every ``metrics.csv`` column but ``step`` with a value."""
+    return {k: float(row[k]) for k in METRIC_COLUMNS if k != "step" and row.get(k) is not None}
+
+
+class TensorBoard(Hook):
+    """Writes each seed's metrics rows as TensorBoard scalars (see the module docstring).
+
+    Raises:
+        ValueError: one line, when the ``tensorboard`` package is missing (at once), or when
+            the run starts with a seed that keeps its results in memory only.
+    """
+
+    def __init__(self) -> None:
+        from momba.deploy.extras import require
+
+        require("tensorboard", "tensorboard", "momba train --tensorboard")
+        self._writers: list[Any] = []
+
+    @staticmethod
+    def log_dir(run_dir: str | Path) -> Path:
+        """The event folder of the run folder ``run_dir``."""
+        return Path(run_dir) / TENSORBOARD_DIR
+
+    def on_start(self, trainer: Trainer) -> None:  # noqa: D102
+        from tensorboard.summary.writer.event_file_writer import EventFileWriter
+
+        for s in trainer.seeds:
+            if s.folder is None:
+                raise ValueError(
+                    f"TensorBoard logging of seed {s.config.seed} without a run folder is "
+                    "invalid; allowed: a run folder for every seed (out=...)"
+                )
+        for s in trainer.seeds:
+            path = self.log_dir(s.folder.path)
+            shutil.rmtree(path, ignore_errors=True)  # the CSV's rows, nothing else
+            writer = EventFileWriter(str(path))
+            self._writers.append(writer)
+            for row in s.rows:
+                self._write(writer, row)
+            writer.flush()
+
+    def on_evaluation(self, trainer: Trainer, i: int, row: dict[str, Any]) -> None:  # noqa: D102
+        self._write(self._writers[i], row)
+        self._writers[i].flush()
+
+    @staticmethod
+    def _write(writer: Any, row: dict[str, Any]) -> None:
+        from tensorboard.compat.proto.event_pb2 import Event
+        from tensorboard.compat.proto.summary_pb2 import Summary
+
+        values = [Summary.Value(tag=k, simple_value=v) for k, v in scalar_columns(row).items()]
+        event = Event(wall_time=time.time(), step=int(row["step"]), summary=Summary(value=values))
+        writer.add_event(event)
+
+    def close(self, trainer: Trainer) -> None:  # noqa: D102
+        for writer in self._writers:
+            writer.close()
+        self._writers.clear()

@@ -6,6 +6,7 @@ results root and break parts of it.
 """
 
 import argparse
+import contextlib
 import hashlib
 import json
 import os
@@ -25,7 +26,9 @@ import yaml
 
 from momba.config import CRITIC_SIZE_GRID
 from momba.experiments import add_parser, expand, load_sweep, run_sweep
+from momba.experiments.sweep import lock_path, trial_locked, trial_state
 from momba.training.checkpoint import read_checkpoint_meta
+from momba.training.run_folder import RunFolder
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
@@ -57,6 +60,10 @@ TINY = {
         "checkpoint_every": 100,
     },
     "retries": 2,
+    # One seed per task: the tests below compare a re-run seed with the first sweep's bit for
+    # bit, and a seed trained beside another differs from it alone by float32 rounding
+    # (tests/test_seeds.py). Chunks of seeds have their own test.
+    "seeds_per_trial": 1,
 }
 #: metrics.csv columns that measure time and so differ between two identical runs.
 TIMING = ("sps", "wall_s", "eval_s")
@@ -99,6 +106,15 @@ def assert_same_run(a: Path, b: Path) -> None:
     assert arrays_a.keys() == arrays_b.keys()
     for key in arrays_a:
         np.testing.assert_array_equal(arrays_a[key], arrays_b[key], err_msg=key)
+
+
+def assert_nothing_lost(trials) -> None:
+    """Every trial finished, with one metrics row per evaluation step and no duplicates."""
+    for trial in trials:
+        assert trial_state(trial).state == "finished", trial.id
+        steps = [row["step"] for row in RunFolder(trial.folder).read_metrics()]
+        c = trial.config
+        assert steps == [*range(0, c.steps, c.eval_every), c.steps], (trial.id, steps)
 
 
 def cli(*argv: str) -> int:
@@ -205,6 +221,38 @@ def test_expand_orders_overrides_and_folders(tmp_path):
     cpu = expand(data, path=tmp_path / "s.yaml", scale="cpu")
     assert len(cpu.trials) == 2 and {t.config.eval_prefs for t in cpu.trials} == {2}
     assert cpu.root == Path("runs/tiny-cpu")
+
+
+def test_tasks_chunk_each_cell_s_seeds_and_scale_resources(tmp_path):
+    data = {**TINY, "seeds": "0-4", "variants": ["momba", {"label": "mb", "algo": "capql-mb"}]}
+    data.pop("seeds_per_trial")
+    cpu = expand(data, path=tmp_path / "s.yaml")
+    assert cpu.seeds_per_trial == 2  # the CPU default
+    ids = [[t.id for t in task] for task in cpu.tasks]
+    walker = "momba/momba-Walker2d-v4"
+    assert ids[0] == [f"{walker}/seed_0", f"{walker}/seed_1"]
+    assert ids[1] == ["mb/momba-Walker2d-v4/seed_0"]  # a baseline trains one seed at a time
+    assert [f"{walker}/seed_4"] in ids
+    assert sorted(t for task in ids for t in task) == sorted(t.id for t in cpu.trials)
+    assert len(cpu.tasks) == 2 * 3 + 2 * 5  # momba: chunks 0-1, 2-3, 4 per env; mb: 5 per env
+    assert cpu.task_resources(2) == {"num_cpus": 2.0, "num_gpus": 0.0}
+    assert cpu.task_resources(2, node_cpus=1.0) == {"num_cpus": 1.0, "num_gpus": 0.0}
+
+    gpu = expand({**data, "resources": {"num_cpus": 1, "num_gpus": 0.25}}, path=tmp_path / "s.yaml")
+    assert gpu.seeds_per_trial == 5  # the GPU default: all of a cell's seeds in one task
+    assert [len(task) for task in gpu.tasks][:2] == [5, 1]
+    assert gpu.task_resources(5, node_cpus=16.0) == {"num_cpus": 5.0, "num_gpus": 1.0}
+    assert gpu.task_resources(2) == {"num_cpus": 2.0, "num_gpus": 0.5}
+
+    scaled = {**data, "seeds_per_trial": 3, "scales": {"cpu": {"seeds_per_trial": 1}}}
+    assert expand(scaled, path=tmp_path / "s.yaml").seeds_per_trial == 3
+    assert expand(scaled, path=tmp_path / "s.yaml", scale="cpu").seeds_per_trial == 1
+    with pytest.raises(ValueError, match=r"^scales.cpu.seeds_per_trial=0 is invalid; allowed: an"):
+        expand(
+            {**scaled, "scales": {"cpu": {"seeds_per_trial": 0}}},
+            path=tmp_path / "s.yaml",
+            scale="cpu",
+        )
 
 
 @pytest.mark.parametrize(
@@ -382,6 +430,7 @@ def test_interrupted_sweep_resumes_retries_and_reports(finished, tmp_path, capsy
     assert [o.action for o in result.outcomes].count("skipped") == 5
     for tid in (killed, fresh):  # identical to the uninterrupted runs of the first sweep
         assert_same_run(root / tid, done / tid)
+    assert_nothing_lost([o.trial for o in result.outcomes if o.trial.id != broken])
     for tid, files in untouched.items():
         assert snapshot(root / tid) == files, tid
     status = json.loads((root / "sweep.json").read_text())
@@ -408,9 +457,15 @@ def test_second_driver_on_one_root_is_refused(finished):
 
 @pytest.mark.slow
 def test_killed_driver_then_rerun(finished, tmp_path):
-    """SIGKILL the whole driver (and its local Ray) mid-sweep; the rerun finishes the rest."""
+    """SIGKILL the whole driver (and its local Ray) mid-sweep; the rerun finishes the rest.
+
+    No step races a checkpoint: the test reads folder states only through their atomic
+    files, and waits for the killed session's workers (each holds its trial's lock until it
+    dies) before it looks at what they left; the rerun's tasks would wait for them too.
+    """
     path, done, _ = finished
     root = tmp_path / "root"
+    trials = load_sweep(path, root=root).trials
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     code = (
         "import argparse, sys\n"
@@ -420,30 +475,70 @@ def test_killed_driver_then_rerun(finished, tmp_path):
     )
     argv = [sys.executable, "-c", code, "sweep", str(path), "--root", str(root), "--no-progress"]
     driver = subprocess.Popen(argv, env=env, start_new_session=True)
+
+    def states() -> dict[str, str]:
+        out = {}
+        for t in trials:
+            with contextlib.suppress(ValueError):  # a folder being created
+                out[t.id] = trial_state(t).state
+        return out
+
     try:
         deadline = time.monotonic() + 600
         while time.monotonic() < deadline:  # until one trial finished and another is mid-run
-            metas = [read_checkpoint_meta(p) for p in root.glob("*/*/*/checkpoint.npz")]
-            if any(m["finished"] for m in metas) and any(not m["finished"] for m in metas):
+            now = states()
+            if "finished" in now.values() and "started" in now.values():
                 break
             assert driver.poll() is None, "the sweep ended before it could be killed"
-            time.sleep(0.02)
+            time.sleep(0.05)
         else:
             raise AssertionError("no trial finished in time")
     finally:
         os.killpg(driver.pid, signal.SIGKILL)
         driver.wait()
-    finished_before = {
-        str(p.parent.relative_to(root)): snapshot(p.parent)
-        for p in root.glob("*/*/*/checkpoint.npz")
-        if read_checkpoint_meta(p)["finished"]
-    }
-    time.sleep(2)  # let the killed session's workers notice and exit
+    locks = [lock_path(root, t.id) for t in trials]
+    deadline = time.monotonic() + 120
+    while any(trial_locked(p) for p in locks):  # the old workers end with their raylet
+        assert time.monotonic() < deadline, "a killed session's worker still runs"
+        time.sleep(0.05)
+    left = states()
+    assert "started" in left.values(), left
+    finished_before = {tid: snapshot(root / tid) for tid, s in left.items() if s == "finished"}
+
     result = run_sweep(path, root=root, progress=False)
     assert result.ok
     actions = {o.trial.id: o.action for o in result.outcomes}
-    assert "resumed" in actions.values()
+    for tid, state in left.items():
+        assert actions[tid] == {"finished": "skipped", "started": "resumed"}[state], tid
     for tid, files in finished_before.items():
-        assert actions[tid] == "skipped" and snapshot(root / tid) == files
+        assert snapshot(root / tid) == files, tid
+    assert_nothing_lost(trials)
     for o in result.outcomes:
         assert_same_run(root / o.trial.id, done / o.trial.id)
+
+
+@pytest.mark.slow
+def test_chunked_trial_is_resumed_per_seed_after_its_worker_dies(ray_session, tmp_path):
+    """Two seeds in one task (``seeds_per_trial: 2``): kill the worker mid-run, Ray re-runs the
+    task, each seed resumes from its own checkpoint, and both equal an uninterrupted run."""
+    data = {**TINY, "envs": ["momba/Walker2d-v4"], "variants": ["momba"], "seeds_per_trial": 2}
+    path = write_yaml(tmp_path / "chunk.yaml", data)
+    reference = run_sweep(path, root=tmp_path / "reference", progress=False)
+    assert reference.ok and reference.counts() == {"finished": 2, "trained": 2}
+
+    root = tmp_path / "root"
+    out: list = []
+    driver = threading.Thread(
+        target=lambda: out.append(run_sweep(path, root=root, progress=False)), daemon=True
+    )
+    driver.start()
+    seed_0 = "momba/momba-Walker2d-v4/seed_0"
+    killed_at = _kill_mid_run(root / seed_0, "momba/momba-Walker2d-v4/seed_0,1")
+    driver.join(timeout=600)
+    assert out, "the sweep did not finish"
+    result = out[0]
+    assert 0 < killed_at < 400
+    assert result.ok and result.counts() == {"finished": 2, "resumed": 2}
+    assert_nothing_lost(result.sweep.trials)
+    for o in result.outcomes:
+        assert_same_run(root / o.trial.id, tmp_path / "reference" / o.trial.id)

@@ -1,7 +1,9 @@
 """Sweep files: a YAML description of many runs, expanded into validated trials.
 
 A sweep crosses environments x variants x seeds; each combination is a
-:class:`Trial`, one run folder under the sweep's results root. The schema
+:class:`Trial`, one run folder under the sweep's results root. The runs of one
+(variant, env) cell are trained ``seeds_per_trial`` seeds at a time in one process
+(one Ray task, :attr:`Sweep.tasks`), by the vmapped multi-seed trainer. The schema
 (docs/sweeps.md has the full reference)::
 
     name: main                      # the sweep's name (default: the file's stem)
@@ -14,8 +16,10 @@ A sweep crosses environments x variants x seeds; each combination is a
       - momba
       - {preset: momba, label: momba-utd2, set: {agent.utd: 2}, steps: 500000}
       - {preset: momba, label: gpi-ls, algo: gpi-ls}
-    resources: {num_cpus: 1, num_gpus: 0}   # Ray resources of one trial
-    retries: 3                      # re-runs of a trial whose worker process died
+    resources: {num_cpus: 1, num_gpus: 0}   # Ray resources of one seed's run
+    seeds_per_trial: 2              # seeds trained together in one task (default: 2 on
+                                    # CPU, all of a cell's seeds when num_gpus > 0)
+    retries: 3                      # re-runs of a task whose worker process died
     scales:                         # named smaller settings, chosen with --scale NAME
       cpu: {envs: [momba/Hopper-v4], seeds: 2, steps: 2000, set: {eval_prefs: 20}}
 
@@ -53,13 +57,14 @@ SWEEP_KEYS = (
     "set",
     "variants",
     "resources",
+    "seeds_per_trial",
     "retries",
     "scales",
 )
 #: Keys of one entry of ``variants``.
 VARIANT_KEYS = ("preset", "label", "algo", "set", "steps")
 #: Keys of one entry of ``scales``.
-SCALE_KEYS = ("envs", "seeds", "steps", "set", "resources")
+SCALE_KEYS = ("envs", "seeds", "steps", "set", "resources", "seeds_per_trial")
 #: Keys of ``resources`` (Ray resources of one trial).
 RESOURCE_KEYS = ("num_cpus", "num_gpus")
 #: Config fields a sweep sets itself; a ``set`` may not name them.
@@ -98,8 +103,10 @@ class Sweep:
         scale: the chosen scale, ``None`` for the full sweep.
         root: the results root every trial folder lies under.
         trials: the trials, seed by seed.
-        resources: Ray resources of one trial (``num_cpus``, ``num_gpus``).
-        retries: how often a trial whose worker died is run again.
+        resources: Ray resources of one seed's run (``num_cpus``, ``num_gpus``); a task of
+            ``k`` seeds asks for :meth:`task_resources`.
+        retries: how often a task whose worker died is run again.
+        seeds_per_trial: how many seeds of one (variant, env) cell one task trains together.
     """
 
     name: str
@@ -110,6 +117,51 @@ class Sweep:
     trials: list[Trial]
     resources: dict[str, float]
     retries: int
+    seeds_per_trial: int = 1
+
+    @property
+    def tasks(self) -> list[tuple[Trial, ...]]:
+        """The trials grouped into tasks, each trained in one process.
+
+        A task holds up to :attr:`seeds_per_trial` trials of one (variant, env) cell, by
+        increasing seed (the sweep's seed order), for an algorithm that trains seeds
+        together (:attr:`momba.algorithms.Algorithm.seeds_together`); any other
+        algorithm's trials are tasks of one. Tasks are ordered by their first trial's
+        place in :attr:`trials`, so a partly finished sweep still compares every variant
+        on every env, chunk of seeds by chunk of seeds.
+        """
+        from momba.algorithms import algorithm
+
+        cells: dict[tuple[str, str], list[tuple[int, Trial]]] = {}
+        tasks: list[tuple[int, tuple[Trial, ...]]] = []
+        for index, trial in enumerate(self.trials):
+            c = trial.config
+            if algorithm(c.algo).seeds_together:
+                cells.setdefault((c.label, c.env_id), []).append((index, trial))
+            else:
+                tasks.append((index, (trial,)))
+        n = self.seeds_per_trial
+        for members in cells.values():
+            for start in range(0, len(members), n):
+                chunk = members[start : start + n]
+                tasks.append((chunk[0][0], tuple(trial for _, trial in chunk)))
+        return [task for _, task in sorted(tasks, key=lambda item: item[0])]
+
+    def task_resources(self, size: int, node_cpus: float | None = None) -> dict[str, float]:
+        """Ray resources of a task of ``size`` seeds: they scale with the chunk.
+
+        ``num_cpus`` is ``size`` times a seed's, at most ``node_cpus`` (the largest node's
+        CPUs, so a task always fits on one machine); ``num_gpus`` is ``size`` times a
+        seed's, at most one device when a seed asks for a fraction (the vmapped seeds
+        share the process's device), and as given when a seed asks for whole devices.
+        """
+        cpus = self.resources["num_cpus"] * size
+        if node_cpus is not None and cpus > node_cpus:
+            cpus = max(float(node_cpus), self.resources["num_cpus"])
+        gpus = self.resources["num_gpus"]
+        if 0 < gpus < 1:
+            gpus = min(1.0, gpus * size)
+        return {"num_cpus": cpus, "num_gpus": gpus}
 
 
 def env_slug(env_id: str) -> str:
@@ -315,6 +367,13 @@ def expand(
     resources = {"num_cpus": 1.0, "num_gpus": 0.0}
     resources |= _parse_resources(data.get("resources") or {}, "resources")
     resources |= _parse_resources(chosen.get("resources") or {}, scale_key + "resources")
+    per_trial = chosen.get("seeds_per_trial", data.get("seeds_per_trial"))
+    if per_trial is None:  # a GPU task trains all of a cell's seeds; CPU tasks two
+        per_trial = len(seeds) if resources["num_gpus"] > 0 else 2
+    per_key = (
+        "seeds_per_trial" if "seeds_per_trial" not in chosen else scale_key + "seeds_per_trial"
+    )
+    per_trial = _positive_int(per_trial, per_key)
     retries = data.get("retries", 3)
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise ValueError(f"retries={retries!r} is invalid; allowed: an integer >= 0")
@@ -365,6 +424,7 @@ def expand(
         trials=trials,
         resources=resources,
         retries=retries,
+        seeds_per_trial=per_trial,
     )
 
 

@@ -32,7 +32,9 @@ import logging
 import os
 import shutil
 import socket
+import threading
 import time
+import traceback
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -48,6 +50,8 @@ from momba.experiments.spec import Sweep, Trial, load_sweep
 STATUS_NAME = "sweep.json"
 #: Name of the lock file that keeps two drivers off one results root.
 LOCK_NAME = ".sweep.lock"
+#: Folder of the per-trial lock files in the results root (see :func:`trial_lock`).
+LOCKS_NAME = ".locks"
 #: Folder of the JAX compilation cache in the results root (one subfolder per host).
 CACHE_NAME = ".jax_cache"
 
@@ -159,41 +163,23 @@ def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _unstarted_leftovers(path: Path) -> list[Path]:
-    """Files of a folder without ``config.json`` other than temporaries and empty folders."""
-    if not path.is_dir():
-        return []
-    return [
-        p
-        for p in path.rglob("*")
-        if not (p.is_dir() or p.name.endswith(".tmp") or p.name == "config.json")
-    ]
-
-
 def trial_state(trial: Trial) -> TrialState:
     """Look at a trial's folder: is its run new, started or finished?
 
-    A run is finished when its checkpoint's meta says ``finished`` at the
-    config's step count (:class:`momba.training.loop.Trainer` writes that
-    checkpoint last). Baselines keep no checkpoint: theirs is finished when
-    ``metrics.csv`` reaches the step count.
+    The answer is the run folder's (:meth:`momba.training.run_folder.RunFolder.state`: a
+    run is finished when its checkpoint says so at the config's step count, or, without a
+    checkpoint, e.g. a baseline's, when ``metrics.csv`` reaches it), once the folder is
+    known to hold this trial's run.
 
     Raises:
         ValueError: one line, when the folder holds a run of another config (the
             sweep file changed), foreign files, or an unreadable checkpoint.
     """
-    from momba.training.checkpoint import read_checkpoint_meta
     from momba.training.run_folder import RunFolder
 
     folder = RunFolder(trial.folder)
     if not folder.config_path.is_file():
-        leftovers = _unstarted_leftovers(folder.path)
-        if leftovers:
-            raise ValueError(
-                f"{folder.path} holds {leftovers[0].name} but no config.json; allowed: a momba "
-                "run folder or an absent/empty folder (move it away to run this trial)"
-            )
-        return TrialState("new")
+        return TrialState(folder.state(trial.config.steps).state)  # new, or foreign files
     stored = folder.read_config()
     try:
         same = from_dict(stored) == trial.config
@@ -208,17 +194,8 @@ def trial_state(trial: Trial) -> TrialState:
             f"{folder.path} holds a run of another config ({diff}{more}); the sweep file "
             "changed since it ran: restore it, or use another --root"
         )
-    if folder.checkpoint_path.is_file():
-        meta = read_checkpoint_meta(folder.checkpoint_path)
-        step = int(meta.get("step", 0))
-        if meta.get("finished") and step >= trial.config.steps:
-            return TrialState("finished", step)
-        return TrialState("started", step)
-    if trial.config.algo != "momba":
-        rows = folder.read_metrics()
-        if rows and rows[-1]["step"] >= trial.config.steps:
-            return TrialState("finished", int(rows[-1]["step"]))
-    return TrialState("started", 0)
+    state = folder.state(trial.config.steps)
+    return TrialState(state.state, state.step)
 
 
 def _final(folder: Path) -> dict[str, float]:
@@ -256,69 +233,211 @@ def _use_compile_cache(cache_dir: str | None) -> None:
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
-def run_trial(config: Config, folder: str | Path, cache_dir: str | None = None) -> dict[str, Any]:
-    """Bring one trial's folder to a finished run: skip, resume or train.
-
-    This is the body of each Ray task; it can also be called directly. It is
-    safe to call again after any interruption (a re-run of a task whose worker
-    died enters here again and resumes from the checkpoint).
-
-    Args:
-        config: the trial's config.
-        folder: its run folder.
-        cache_dir: JAX compilation cache folder (see :func:`_use_compile_cache`), or ``None``.
+def run_trial(
+    config: Config,
+    folder: str | Path,
+    cache_dir: str | None = None,
+    lock: str | Path | None = None,
+    *,
+    exit_with_parent: bool = False,
+) -> dict[str, Any]:
+    """Bring one trial's folder to a finished run: :func:`run_task` of one trial.
 
     Returns:
-        ``{"action": "skipped" | "trained" | "resumed" | "restarted", "seconds": ...,
-        "final": {...}}``.
+        ``{"action": ..., "seconds": ..., "final": {...}}`` (see :func:`run_task`).
 
     Raises:
         ValueError: one line, when the folder cannot be used (see :func:`trial_state`)
             or the run fails on bad input.
     """
-    t0 = time.perf_counter()
-    folder = Path(folder)
-    trial = Trial(config, folder, folder.name)
-    state = trial_state(trial).state
-    if state == "finished":
-        action = "skipped"
-    else:
-        _use_compile_cache(cache_dir)
-        if config.algo != "momba":
-            action = _run_baseline(config, folder, state)
-        elif state == "started":
-            from momba.training.loop import resume
-
-            resume(folder, progress=False)
-            action = "resumed"
-        else:
-            from momba.training.loop import train
-
-            if folder.exists():  # only temporaries or empty folders (trial_state checked)
-                shutil.rmtree(folder)
-            folder.parent.mkdir(parents=True, exist_ok=True)
-            train(config, folder, progress=False)
-            action = "trained"
-    return {"action": action, "seconds": time.perf_counter() - t0, "final": _final(folder)}
+    locks = None if lock is None else [lock]
+    (out,) = run_task([config], [folder], cache_dir, locks, exit_with_parent=exit_with_parent)
+    if "error" in out:
+        raise ValueError(out["error"])
+    return out
 
 
-def _run_baseline(config: Config, folder: Path, state: DiskState) -> str:
-    """Train a morl-baselines method (``momba[baselines]``); it keeps no checkpoint.
+def run_task(
+    configs: list[Config],
+    folders: list[str | Path],
+    cache_dir: str | None = None,
+    locks: list[str | Path] | None = None,
+    *,
+    exit_with_parent: bool = False,
+) -> list[dict[str, Any]]:
+    """Bring the folders of one task (seeds of one sweep cell) to finished runs, together.
 
-    An interrupted baseline run cannot be resumed, so it starts again from step 0
-    in an emptied folder (its config was checked to be this trial's).
+    This is the body of each Ray task; it can also be called directly. It is safe to call
+    again after any interruption (a re-run of a task whose worker died enters here again
+    and resumes from the checkpoints). What it does per folder, from what the folder holds
+    (:func:`trial_state`):
+
+    - all finished: ``skipped``;
+    - any started, for an algorithm that resumes (momba): every folder that holds a run,
+      finished ones included (they neither step nor save, but stay in the vmapped batch,
+      so the others continue bit-identically), goes on from its own checkpoint:
+      ``resumed`` (``skipped`` for the finished ones);
+    - new folders: trained from step 0, together (``trained``);
+    - a started run of an algorithm that keeps no checkpoint (a baseline, always a task of
+      one): run again from step 0 in an emptied folder (``restarted``).
+
+    A seed trained beside others differs from the same seed trained alone by float32
+    rounding only (XLA sums a batched matmul in another order; tests/test_seeds.py
+    measures 1 ulp per update). So a folder whose chunk-mates had finished before it was
+    deleted (the only way a task mixes new and existing runs) is retrained without them,
+    and matches the uninterrupted run to ~1e-6, not bit for bit.
+
+    Only one process at a time works on a trial: with ``locks``, the task holds an
+    exclusive lock on each of its trials' files (:func:`trial_lock`, taken in sorted
+    order) from before it looks at the folders until it returns. The kernel drops a lock
+    when its holder dies, so a task that runs while a worker of an earlier, killed session
+    still writes the same folders waits until that worker is gone.
+
+    Args:
+        configs: the trials' configs (one config but for the seed).
+        folders: their run folders, in the same order.
+        cache_dir: JAX compilation cache folder (see :func:`_use_compile_cache`), or ``None``.
+        locks: the trials' lock files (:func:`lock_path`), or ``None`` for no locks.
+        exit_with_parent: end this process at once when its parent process (a Ray
+            worker's raylet) dies, so that a worker of a killed sweep does not go on
+            writing (see :func:`_exit_with_parent`). Set by the sweep for its Ray tasks.
+
+    Returns:
+        One dict per folder: ``{"action": "skipped" | "trained" | "resumed" | "restarted",
+        "seconds": ..., "final": {...}}``, or ``{"error": line, "seconds": ...}`` for a
+        folder that cannot be used (:func:`trial_state`'s one-line error; the other
+        folders of the task still run).
+
+    Raises:
+        ValueError: one line, when a run fails on bad input (every trial of the task fails).
     """
-    try:
-        from momba.baselines import train_baseline
-    except ImportError:
-        raise ValueError(
-            f"algo={config.algo!r} needs momba.baselines, which this install lacks"
-        ) from None
-    if folder.exists():
-        shutil.rmtree(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    train_baseline(config, folder, progress=False)
-    return "trained" if state == "new" else "restarted"
+    t0 = time.perf_counter()
+    if exit_with_parent:
+        _exit_with_parent()
+    paths = [Path(f) for f in folders]
+    trials = [Trial(c, f, f.name) for c, f in zip(configs, paths, strict=True)]
+    out: list[dict[str, Any]] = [{} for _ in trials]
+    with contextlib.ExitStack() as held:
+        for lock in sorted(str(p) for p in locks or ()):
+            held.enter_context(trial_lock(lock))
+        states: dict[int, DiskState] = {}
+        for i, trial in enumerate(trials):
+            try:
+                states[i] = trial_state(trial).state
+            except ValueError as e:
+                out[i] = {"error": str(e), "traceback": traceback.format_exc()}
+        if any(state != "finished" for state in states.values()):
+            _use_compile_cache(cache_dir)
+        for i, action in _run_algorithm(trials, states).items():
+            out[i] = {"action": action, "final": _final(paths[i])}
+    seconds = time.perf_counter() - t0
+    return [{**entry, "seconds": seconds} for entry in out]
+
+
+def task_id(trials: list[Trial]) -> str:
+    """A task's name: its trial's id, or ``<label>/<env slug>/seed_<a>,<b>,...`` for a chunk."""
+    if len(trials) == 1:
+        return trials[0].id
+    head = trials[0].id.rsplit("/", 1)[0]
+    return f"{head}/seed_" + ",".join(str(t.config.seed) for t in trials)
+
+
+def lock_path(root: str | Path, trial_id: str) -> Path:
+    """The lock file of trial ``trial_id`` under a results root: ``ROOT/.locks/<id>.lock``.
+
+    The locks live outside the trial folders, so that a folder emptied for a fresh run
+    (or a ``seed_<k>`` root checked for foreign files) never holds one.
+    """
+    return Path(root) / LOCKS_NAME / (trial_id.replace("/", "__") + ".lock")
+
+
+@contextlib.contextmanager
+def trial_lock(path: str | Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``path`` (created if missing), waiting for it if held.
+
+    The lock is the kernel's: it is released when the holding process ends, however it
+    ends (SIGKILL included). It protects one host's processes from each other; on a
+    cluster it needs a shared file system whose locks span hosts (NFSv4, Lustre, ...).
+    """
+    import fcntl
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def trial_locked(path: str | Path) -> bool:
+    """Whether some process holds the lock of :func:`trial_lock` on ``path`` now."""
+    import fcntl
+
+    path = Path(path)
+    if not path.is_file():
+        return False
+    with open(path, "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return True
+        fcntl.flock(f, fcntl.LOCK_UN)
+        return False
+
+
+def _exit_with_parent(period: float = 0.1) -> None:
+    """End this process (``os._exit``) within ``period`` seconds of its parent's death.
+
+    A Ray worker's parent is its node's raylet. When a sweep's driver is killed, its local
+    Ray goes with it, but workers may run on for seconds, writing their trial folders. A
+    daemon thread polls the parent pid and ends the worker as soon as it changes. The
+    run's files stay consistent (every write is atomic, checkpoints are committed last),
+    and the next session resumes from the last checkpoint. Started once per process.
+    """
+    global _WATCHING_PARENT
+    if _WATCHING_PARENT:
+        return
+    _WATCHING_PARENT = True
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(period)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="momba-exit-with-parent", daemon=True).start()
+
+
+_WATCHING_PARENT = False
+
+
+def _run_algorithm(trials: list[Trial], states: dict[int, DiskState]) -> dict[int, str]:
+    """Bring the usable trials of one task (``states``: index -> state) to finished runs.
+
+    See :func:`run_task` for what happens to each state. Returns index -> action.
+    """
+    from momba.algorithms import algorithm
+
+    if not states:
+        return {}
+    entry = algorithm(trials[next(iter(states))].config.algo)
+    actions = {i: "skipped" for i, state in states.items() if state == "finished"}
+    existing = [i for i, state in states.items() if state != "new"]
+    if entry.can("resume") and any(states[i] == "started" for i in existing):
+        entry.resume_runs([trials[i].folder for i in existing], progress=False)
+        actions |= {i: "resumed" for i in existing if states[i] == "started"}
+    fresh = [i for i, state in states.items() if i not in actions]
+    for i in fresh:  # new, or a started run that cannot resume: from step 0, emptied
+        if trials[i].folder.exists():
+            shutil.rmtree(trials[i].folder)
+        trials[i].folder.parent.mkdir(parents=True, exist_ok=True)
+    if fresh:
+        config = trials[fresh[0]].config
+        seeds = [trials[i].config.seed for i in fresh]
+        entry.train_runs(config, seeds, [trials[i].folder for i in fresh], progress=False)
+    return actions | {i: "trained" if states[i] == "new" else "restarted" for i in fresh}
 
 
 # ---------------------------------------------------------------------------
@@ -466,19 +585,27 @@ def execute(
         status.write()
         if not todo:
             return SweepResult(sweep, outcomes)
+        # A task with anything left to do runs whole: its finished seeds are skipped there
+        # but stay in the vmapped batch, so that its started ones resume bit-identically.
+        by_id = {o.trial.id: o for o in outcomes}
+        pending = {o.trial.id for o in todo}
+        tasks = collections.deque(
+            tuple(by_id[t.id] for t in task)
+            for task in sweep.tasks
+            if any(t.id in pending for t in task)
+        )
 
         import ray
 
         started = _connect(address)
         cache = str(root / CACHE_NAME) if compile_cache else None
-        task = ray.remote(
-            num_cpus=sweep.resources["num_cpus"],
-            num_gpus=sweep.resources["num_gpus"],
-            max_retries=sweep.retries,
-            retry_exceptions=False,
-        )(run_trial)
-        inflight: dict[Any, TrialOutcome] = {}
-        slots = trial_slots(ray.cluster_resources(), sweep.resources)
+        remote = ray.remote(max_retries=sweep.retries, retry_exceptions=False)(run_task)
+        inflight: dict[Any, tuple[TrialOutcome, ...]] = {}
+        node_cpus = max(
+            (n["Resources"].get("CPU", 0.0) for n in ray.nodes() if n.get("Alive")), default=None
+        )
+        widest = sweep.task_resources(max(len(t) for t in tasks), node_cpus)
+        slots = trial_slots(ray.cluster_resources(), widest)
         bar = tqdm(
             total=len(outcomes),
             initial=len(outcomes) - len(todo),
@@ -488,38 +615,50 @@ def execute(
             dynamic_ncols=True,
         )
         try:
-            while todo or inflight:
-                while todo and (max_concurrent is None or len(inflight) < max_concurrent):
-                    o = todo.popleft()
-                    name = f"momba-trial {o.trial.id}"
-                    folder = str(o.trial.folder.resolve())
-                    ref = task.options(name=name).remote(o.trial.config, folder, cache)
-                    inflight[ref] = o
-                    o.status = "queued"
+            while tasks or inflight:
+                while tasks and (max_concurrent is None or len(inflight) < max_concurrent):
+                    members = tasks.popleft()
+                    trials = [o.trial for o in members]
+                    options = sweep.task_resources(len(trials), node_cpus)
+                    ref = remote.options(name=f"momba-trial {task_id(trials)}", **options).remote(
+                        [t.config for t in trials],
+                        [str(t.folder.resolve()) for t in trials],
+                        cache,
+                        [str(lock_path(root, t.id)) for t in trials],
+                        exit_with_parent=started,
+                    )
+                    inflight[ref] = members
+                    for o in members:
+                        o.status = "queued"
                 status.write()
                 failed = sum(o.status == "failed" for o in outcomes)
                 running, queued = running_and_queued(len(inflight), slots)
                 bar.set_postfix(running=running, queued=queued, failed=failed)
                 ready, _ = ray.wait(list(inflight), num_returns=1)
                 for ref in ready:
-                    o = inflight.pop(ref)
+                    members = inflight.pop(ref)
                     try:
-                        info = ray.get(ref)
+                        infos = ray.get(ref)
                     except ray.exceptions.RayError as e:
-                        o.status = "failed"
-                        o.error, o.traceback = _error_line(e, sweep.retries)
-                    else:
-                        o.status, o.action = "finished", info["action"]
-                        o.seconds, o.final = round(info["seconds"], 3), info["final"]
-                    bar.update(1)
+                        error, tb = _error_line(e, sweep.retries)
+                        infos = [{"error": error, "traceback": tb} for _ in members]
+                    for o, info in zip(members, infos, strict=True):
+                        o.seconds = round(info["seconds"], 3) if "seconds" in info else None
+                        if "error" in info:
+                            o.status, o.error = "failed", info["error"]
+                            o.traceback = info.get("traceback")
+                        else:
+                            o.status, o.action, o.final = "finished", info["action"], info["final"]
+                    bar.update(sum(o.trial.id in pending for o in members))
                     running, queued = running_and_queued(len(inflight), slots)
                     failed = sum(o.status == "failed" for o in outcomes)
                     bar.set_postfix(running=running, queued=queued, failed=failed)
         except KeyboardInterrupt:
-            for ref, o in inflight.items():
+            for ref, members in inflight.items():
                 with contextlib.suppress(Exception):
                     ray.cancel(ref)  # the trainer stops; its last checkpoint stays
-                o.status = "pending"
+                for o in members:
+                    o.status = "pending"
             raise
         finally:
             bar.close()

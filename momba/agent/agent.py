@@ -7,8 +7,11 @@ key). Every function is pure, ``(state, ...) -> (state, ...)``, so it can be
 jitted once and ``vmap``-ed over seeds.
 
 Read :meth:`Agent.update` top to bottom for one gradient step:
-critic (categorical or MSE, scalar or vector) and its re-projection → actor (against
-the re-projected critics) and its re-projection → temperature → Polyak target update.
+critic and its re-projection → actor (against the re-projected critics) and its
+re-projection → temperature → Polyak target update. The update reads the same for every
+critic variant (categorical or regression, scalar or vector): what differs is the
+:class:`~momba.agent.critics.CriticVariant` strategy, :attr:`Agent.critic_variant`.
+The jitted entry points, for one seed and for many, are in :mod:`momba.agent.seeds`.
 """
 
 from __future__ import annotations
@@ -23,8 +26,13 @@ import numpy as np
 import optax
 from flax import struct
 
-from momba.agent.categorical import expectation, project, support
+from momba.agent.critics import CriticVariant, critic_variant
 from momba.agent.distributions import sample_tanh_normal
+
+# the guard's names stay importable from here (momba.training.loop, tests)
+from momba.agent.guard import NONFINITE_QUANTITIES as NONFINITE_QUANTITIES
+from momba.agent.guard import nonfinite_code
+from momba.agent.guard import nonfinite_names as nonfinite_names
 from momba.agent.normalisers import (
     ObsNormState,
     RewardScaleState,
@@ -37,48 +45,6 @@ from momba.config import AgentConfig
 from momba.networks import Actor, CriticEnsemble, project_weights
 
 Params = Any
-
-#: What the divergence guard checks after every update, as bits of the ``nonfinite`` metric
-#: (bit ``k`` set: quantity ``k`` holds a NaN or an infinity).
-NONFINITE_QUANTITIES = (
-    "critic loss",
-    "actor loss",
-    "alpha",
-    "critic parameters",
-    "actor parameters",
-)
-
-
-def _finite_tree(tree: Params) -> jax.Array:
-    """Whether every leaf of ``tree`` is finite; one sum per leaf (a NaN or ±inf survives it)."""
-    return jnp.all(jnp.stack([jnp.isfinite(jnp.sum(x)) for x in jax.tree_util.tree_leaves(tree)]))
-
-
-def nonfinite_code(
-    critic_loss: jax.Array,
-    actor_loss: jax.Array,
-    alpha: jax.Array,
-    critic: Params,
-    actor: Params,
-) -> jax.Array:
-    """The ``nonfinite`` metric: an int32 whose bit ``k`` flags ``NONFINITE_QUANTITIES[k]``."""
-    finite = jnp.stack(
-        [
-            jnp.isfinite(critic_loss),
-            jnp.isfinite(actor_loss),
-            jnp.isfinite(alpha),
-            _finite_tree(critic),
-            _finite_tree(actor),
-        ]
-    )
-    return jnp.sum(jnp.where(finite, 0, 2 ** jnp.arange(len(NONFINITE_QUANTITIES)))).astype(
-        jnp.int32
-    )
-
-
-def nonfinite_names(code: int) -> list[str]:
-    """The quantities flagged in a ``nonfinite`` code (empty when it is 0)."""
-    return [name for k, name in enumerate(NONFINITE_QUANTITIES) if int(code) >> k & 1]
 
 
 @struct.dataclass
@@ -152,32 +118,23 @@ class Agent:
         )
 
     @functools.cached_property
+    def critic_variant(self) -> CriticVariant:
+        """The critic's output, expectation, target, loss and double-Q rule."""
+        return critic_variant(self.config, self.reward_dim)
+
+    @functools.cached_property
     def critic_net(self) -> CriticEnsemble:
         """The critic ensemble module."""
         c = self.config
-        if c.critic_loss == "ce":
-            shape = (
-                (c.num_atoms,) if c.critic_output == "scalar" else (self.reward_dim, c.num_atoms)
-            )
-        else:
-            shape = (1,) if c.critic_output == "scalar" else (self.reward_dim,)
         return CriticEnsemble(
             c.num_critics,
-            shape,
+            self.critic_variant.output_shape,
             c.critic.width,
             c.critic.blocks,
             c.architecture,
             c.feature_norm,
             c.c_shift,
         )
-
-    @functools.cached_property
-    def atoms(self) -> jax.Array:
-        """The categorical support ``(num_atoms,)``."""
-        c = self.config
-        # Concrete even when first read inside a jit trace (a cached tracer would leak).
-        with jax.ensure_compile_time_eval():
-            return support(c.v_min, c.v_max, c.num_atoms)
 
     @property
     def target_entropy(self) -> float:
@@ -256,54 +213,13 @@ class Agent:
     def _critic_out(self, critic: Params, x: jax.Array, unit_action: jax.Array, pref: jax.Array):
         return self.critic_net.apply(critic, jnp.concatenate([x, unit_action, pref], axis=-1))
 
-    def expected_values(self, outputs: jax.Array) -> jax.Array:
-        """Expected values from critic outputs: ``(N, B)`` scalar, ``(N, B, d)`` vector.
-
-        Categorical outputs use ``E[Z] = Σ softmax·z`` (per head for a vector critic).
-        """
-        c = self.config
-        if c.critic_loss == "ce":
-            return expectation(outputs, self.atoms)
-        return outputs[..., 0] if c.critic_output == "scalar" else outputs
-
     def q_values(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
-        """Scalarised expected values ``(num_critics, B)`` from critic outputs.
-
-        ``pref`` is ``(B, d)``; vector outputs are scalarised with ``ωᵀ`` (SPEC §2.4).
-        """
-        values = self.expected_values(outputs)
-        if self.config.critic_output == "vector":
-            values = jnp.sum(values * pref, axis=-1)
-        return values
-
-    def _elementwise_min(self) -> bool:
-        """CAPQL's clipped double Q, a minimum per objective (only a vector critic has one)."""
-        c = self.config
-        return c.double_q == "elementwise" and c.critic_output == "vector"
+        """Scalarised expected values ``(num_critics, B)``; ``pref`` is ``(B, d)``."""
+        return self.critic_variant.q_values(outputs, pref)
 
     def min_q(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
-        """Clipped double-Q value ``(B,)`` the actor maximises.
-
-        ``scalarised``: ``min_n ωᵀQ_n``; ``elementwise`` (vector critic): ``ωᵀ min_n Q_n``
-        with the minimum per objective, as CAPQL's code does.
-        """
-        if self._elementwise_min():
-            return jnp.sum(pref * jnp.min(self.expected_values(outputs), axis=0), axis=-1)
-        return jnp.min(self.q_values(outputs, pref), axis=0)
-
-    def select_target(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
-        """Clipped double Q on target outputs ``(N, B, ...)`` → ``(B, ...)``.
-
-        ``scalarised``: per sample, the whole output of the critic with the lower
-        ``ωᵀ E[Z]`` (SPEC §2). ``elementwise`` (vector critic): per sample and
-        objective, the critic with the lower ``E[Z_i]`` (CAPQL's ``min`` of vector Q).
-        """
-        if self._elementwise_min():
-            pick = jnp.argmin(self.expected_values(outputs), axis=0)  # (B, d)
-        else:
-            pick = jnp.argmin(self.q_values(outputs, pref), axis=0)  # (B,)
-        index = pick.reshape(1, *pick.shape, *([1] * (outputs.ndim - 1 - pick.ndim)))
-        return jnp.take_along_axis(outputs, index, 0)[0]
+        """Clipped double-Q value ``(B,)`` the actor maximises (the variant's ``double_q``)."""
+        return self.critic_variant.min_q(outputs, pref)
 
     # --------------------------------------------------------------- acting
     def act(self, state: AgentState, obs: jax.Array, pref: jax.Array) -> jax.Array:
@@ -380,20 +296,21 @@ class Agent:
     ) -> tuple[jax.Array, dict[str, jax.Array]]:
         """Training target of the critics, and diagnostics of how it sits on the support.
 
-        Returns ``(target, diagnostics)``. ``target``: for ``ce`` the projected target
-        distribution, ``(B, n)`` (scalar) or ``(B, d, n)`` (vector); for ``mse`` the target
-        value, ``(B,)`` or ``(B, d)``. ``diagnostics`` (scalars, means over the batch, and over
-        the objectives of a vector critic):
+        Returns ``(target, diagnostics)``. ``target``: the variant's
+        (:meth:`CriticVariant.target`): for ``ce`` the projected target distribution,
+        ``(B, n)`` (scalar) or ``(B, d, n)`` (vector); for ``mse`` the target value, ``(B,)``
+        or ``(B, d)``. ``diagnostics`` (scalars, means over the batch, and over the
+        objectives of a vector critic):
 
-        * ``target_mass_vmin`` / ``target_mass_vmax``: ``ce``: the projected target mass on the
-          lowest / highest atom; ``mse``: the fraction of targets below ``v_min`` / above
-          ``v_max`` (the support a categorical critic would have). Near 1 means the target is
-          clipped at that end of the support and carries no information about the action.
+        * ``target_mass_vmin`` / ``target_mass_vmax``: :meth:`CriticVariant.edge_mass`:
+          ``ce``: the projected target mass on the lowest / highest atom; ``mse``: the fraction
+          of targets below ``v_min`` / above ``v_max`` (the support a categorical critic would
+          have). Near 1: the target is clipped at that end and carries no information.
         * ``soft_term``: the mean entropy bonus ``−α log π(a'|s', ω)``, in scaled-return units.
         * ``reward_term``: the mean ``ρ = ωᵀ r̃``, where ``r̃`` is the scaled reward (SPEC §2.3),
           or the raw one when ``reward_scaling`` is off.
         """
-        c = self.config
+        c, critic = self.config, self.critic_variant
         pref = batch.preference
         if c.reward_scaling:  # r̃_i = v_max^r r_i / max(M_i, 1e-2) (SPEC §2.3)
             r_scaled = scale_rewards(state.reward_stats, batch.reward, c.reward_scale)  # (B, d)
@@ -404,31 +321,13 @@ class Agent:
         a_next, logp_next = self._policy(state.actor, x_next, pref, key)  # a' ~ π(·|s', ω)
         out = self._critic_out(state.target_critic, x_next, a_next, pref)  # (N, B, ...)
         # Clipped double Q: per sample, the target critic with the lower expected value.
-        chosen = self.select_target(out, pref)
+        chosen = critic.select(out, pref)
         alpha = jnp.exp(state.log_alpha)
         # Only termination masks the bootstrap; truncation does not.
         discount = c.gamma * (1.0 - batch.terminated)  # (B,)
         soft = -alpha * logp_next  # (B,)
-        if c.critic_loss == "ce":
-            z = self.atoms
-            if c.critic_output == "scalar":
-                # z'_j = clip(ρ + γ(1−term)(z_j − α log π(a'|s', ω)))
-                target_atoms = rho[:, None] + discount[:, None] * (z[None, :] + soft[:, None])
-            else:
-                target_atoms = r_scaled[:, :, None] + discount[:, None, None] * (
-                    z[None, None, :] + soft[:, None, None]
-                )
-            target = project(target_atoms, jax.nn.softmax(chosen, axis=-1), z)
-            low, high = jnp.mean(target[..., 0]), jnp.mean(target[..., -1])
-        else:
-            q_next = chosen[:, 0] if c.critic_output == "scalar" else chosen
-            reward = rho if c.critic_output == "scalar" else r_scaled
-            if c.critic_output == "scalar":
-                target = reward + discount * (q_next + soft)
-            else:  # CAPQL: Q̂ = r + γ(1−term)(Q'(s', a', ω) − α·1·log π)
-                target = reward + discount[:, None] * (q_next + soft[:, None])
-            low = jnp.mean((target < c.v_min).astype(jnp.float32))
-            high = jnp.mean((target > c.v_max).astype(jnp.float32))
+        target = critic.target(chosen, rho, r_scaled, discount, soft)
+        low, high = critic.edge_mass(target)
         diagnostics = {
             "target_mass_vmin": low,
             "target_mass_vmax": high,
@@ -441,15 +340,7 @@ class Agent:
         """Critic loss summed over the ensemble, averaged over the batch."""
         x = self._norm_obs(state.obs_stats, batch.obs)
         out = self._critic_out(critic, x, self._to_unit(batch.action), batch.preference)
-        if self.config.critic_loss == "ce":
-            # cross-entropy of log-softmax against the projected target; vector: Σ_i CE_i
-            ce = -jnp.sum(target[None] * jax.nn.log_softmax(out, axis=-1), axis=-1)
-            per_sample = ce if self.config.critic_output == "scalar" else jnp.sum(ce, axis=-1)
-        else:
-            pred = out[..., 0] if self.config.critic_output == "scalar" else out
-            err = (pred - target[None]) ** 2
-            per_sample = err if self.config.critic_output == "scalar" else jnp.mean(err, axis=-1)
-        loss = jnp.sum(jnp.mean(per_sample, axis=-1))
+        loss = jnp.sum(jnp.mean(self.critic_variant.loss(out, target), axis=-1))
         return loss, jnp.mean(self.q_values(out, batch.preference))
 
     def actor_loss(self, actor: Params, state: AgentState, batch: Batch, key: jax.Array):
@@ -525,128 +416,3 @@ class Agent:
         """
         state, metrics = jax.lax.scan(self.update, state, batches)
         return state, jax.tree_util.tree_map(lambda m: m[-1], metrics)
-
-
-@functools.lru_cache(maxsize=16)
-def compiled(agent: Agent) -> dict[str, Any]:
-    """Jitted versions of the agent's pure functions, compiled once per agent.
-
-    ``explore`` and ``observe_reward`` jit only the leaves they touch and put them
-    back into the state on the host, so a per-step call moves kilobytes, not the
-    whole state; ``train_step`` donates the state it replaces.
-    """
-    explore_parts = jax.jit(agent.explore_parts, static_argnames="random")
-    reward_update = jax.jit(update_reward_scale, static_argnums=3)
-
-    def explore(state: AgentState, obs, pref, random: bool):
-        obs_stats, key, action = explore_parts(
-            state.actor, state.obs_stats, state.key, obs, pref, random=random
-        )
-        return state.replace(obs_stats=obs_stats, key=key), action
-
-    def observe_reward(state: AgentState, reward, done) -> AgentState:
-        stats = reward_update(state.reward_stats, reward, done, agent.config.gamma)
-        return state.replace(reward_stats=stats)
-
-    return {
-        "explore": explore,
-        "observe_reward": observe_reward,
-        "train_step": jax.jit(agent.train_step, donate_argnums=0),
-        "act": jax.jit(agent.act),
-    }
-
-
-# ----------------------------------------------------------------- many seeds
-def stack_states(states: list[Any]) -> Any:
-    """Stack pytrees of one structure along a new leading seed axis ``(N, ...)``."""
-    return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *states)
-
-
-def seed_slice(states: Any, i: int) -> Any:
-    """Seed ``i`` of a pytree stacked by :func:`stack_states`."""
-    return jax.tree_util.tree_map(lambda leaf: leaf[i], states)
-
-
-def _select(mask: jax.Array, new: Any, old: Any) -> Any:
-    """Per seed, ``new`` where ``mask`` (shape ``(N,)``) is true, else ``old``."""
-
-    def pick(n: jax.Array, o: jax.Array) -> jax.Array:
-        return jnp.where(mask.reshape(mask.shape + (1,) * (n.ndim - 1)), n, o)
-
-    return jax.tree_util.tree_map(pick, new, old)
-
-
-def _over_seeds(fn: Any) -> Any:
-    """``jax.vmap(fn)`` over a leading seed axis, or ``fn`` itself when there is one seed.
-
-    With one seed the arguments are squeezed instead: the numbers are those of a
-    single-seed call, and XLA uses its plain matmuls (on CPU faster than a batched
-    matmul with a batch of one).
-    """
-
-    def batched(*args):
-        if jax.tree_util.tree_leaves(args)[0].shape[0] != 1:
-            return jax.vmap(fn)(*args)
-        out = fn(*jax.tree_util.tree_map(lambda x: x[0], args))
-        return jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], out)
-
-    return batched
-
-
-@functools.lru_cache(maxsize=16)
-def compiled_seeds(agent: Agent) -> dict[str, Any]:
-    """Jitted functions of ``N`` independent seeds of one agent, ``vmap``-ed over seeds.
-
-    Every state leaf and every input has a leading seed axis ``N`` (states stacked
-    by :func:`stack_states`). Each function takes boolean ``(N,)`` masks: a seed
-    whose mask is false keeps its state exactly, so seeds at different steps (a
-    resumed run catching up) share one call. With one seed the functions are the
-    single-seed ones (bit-identical to :func:`compiled`); with more, seed ``i``'s
-    numbers are those of :func:`compiled` up to float reassociation in batched kernels.
-
-    * ``explore(state, obs (N, obs_dim), pref (N, d), random (N,), active (N,))``
-      -> ``(state, actions (N, |A|))``: ``random`` picks the uniform action (both
-      actions use the same key split, as :meth:`Agent.explore` does).
-    * ``observe_reward(state, reward (N, d), done (N,), active (N,)) -> state``.
-    * ``train_step(state, batches, learn (N,) or None) -> (state, metrics (N,))``:
-      ``batches`` fields ``(N, utd, B, ...)``; ``learn=None`` updates every seed.
-    """
-
-    def explore_one(actor, obs_stats, key, obs, pref, random):
-        new_stats, new_key, uniform = agent.explore_parts(actor, obs_stats, key, obs, pref, True)
-        _, _, policy = agent.explore_parts(actor, obs_stats, key, obs, pref, False)
-        return new_stats, new_key, jnp.where(random, uniform, policy)
-
-    @jax.jit
-    def explore_parts(actor, obs_stats, key, obs, pref, random, active):
-        new_stats, new_key, action = _over_seeds(explore_one)(
-            actor, obs_stats, key, obs, pref, random
-        )
-        obs_stats, key = _select(active, (new_stats, new_key), (obs_stats, key))
-        return obs_stats, key, action
-
-    def explore(state: AgentState, obs, pref, random, active):
-        obs_stats, key, action = explore_parts(
-            state.actor, state.obs_stats, state.key, obs, pref, random, active
-        )
-        return state.replace(obs_stats=obs_stats, key=key), action
-
-    gamma = agent.config.gamma
-
-    @jax.jit
-    def reward_update(stats, reward, done, active):
-        new = _over_seeds(lambda s, r, d: update_reward_scale(s, r, d, gamma))(stats, reward, done)
-        return _select(active, new, stats)
-
-    def observe_reward(state: AgentState, reward, done, active) -> AgentState:
-        return state.replace(reward_stats=reward_update(state.reward_stats, reward, done, active))
-
-    def train_step(state: AgentState, batches: Batch, learn):
-        new, metrics = _over_seeds(agent.train_step)(state, batches)
-        return (new if learn is None else _select(learn, new, state)), metrics
-
-    return {
-        "explore": explore,
-        "observe_reward": observe_reward,
-        "train_step": jax.jit(train_step, donate_argnums=0),
-    }

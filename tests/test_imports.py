@@ -1,0 +1,219 @@
+"""The package's imports go down its layers and form no cycle; light imports stay light.
+
+The import graph is read from the source with :mod:`ast`: every ``import momba...`` of a
+module, at its top or inside a function (a lazy import runs too, only later), except those
+under ``if TYPE_CHECKING:`` (they never run). Entry points named by strings (the
+algorithm registry, the packages' lazy attributes) are no imports: they are resolved
+where they are called.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "momba"
+
+#: The layers, lowest first: a module may import its own layer and the layers below it.
+#: A module belongs to the layer of the longest prefix that names it (``momba`` itself is
+#: the package's ``__init__``, which imports only the environments). Leaves that import
+#: nothing of momba sit at the bottom wherever their file is: ``momba.training.files``
+#: (atomic writes) and ``momba.deploy.extras`` (optional-dependency hints, also used by the
+#: TensorBoard hook).
+LAYERS: list[tuple[str, tuple[str, ...]]] = [
+    (
+        "envs/config",
+        (
+            "momba",
+            "momba._lazy",
+            "momba.algorithms",
+            "momba.config",
+            "momba.deploy.extras",
+            "momba.envs",
+            "momba.networks",
+            "momba.training.files",
+        ),
+    ),
+    ("agent/evaluation", ("momba.agent", "momba.evaluation", "momba.plotting")),
+    ("training", ("momba.training",)),
+    ("baselines/policy", ("momba.baselines", "momba.policy")),
+    ("experiments/report/deploy", ("momba.experiments", "momba.report", "momba.deploy")),
+    (
+        "cli",
+        ("momba.cli", "momba.experiments.cli", "momba.report.cli", "momba.deploy.cli"),
+    ),
+]
+
+
+def module_files(package: Path) -> dict[str, Path]:
+    """``{dotted module name: file}`` of every module under ``package``."""
+    modules = {}
+    for path in sorted(package.rglob("*.py")):
+        parts = list(path.relative_to(package.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        modules[".".join(parts)] = path
+    return modules
+
+
+def _runtime_nodes(tree: ast.AST):
+    """Every node of ``tree`` except the bodies of ``if TYPE_CHECKING:`` blocks."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        yield node
+        for child in ast.iter_child_nodes(node):
+            test = child.test if isinstance(child, ast.If) else None
+            if test is not None and "TYPE_CHECKING" in ast.unparse(test):
+                stack.extend(child.orelse)
+                continue
+            stack.append(child)
+
+
+def import_graph(package: Path) -> dict[str, set[str]]:
+    """``{module: the package's modules it imports}``, read with :mod:`ast`."""
+    modules = module_files(package)
+    root = package.name
+
+    def known(name: str) -> str | None:  # the module itself, or the package defining name
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph = {}
+    for name, path in modules.items():
+        is_package = path.name == "__init__.py"
+        edges = set()
+        for node in _runtime_nodes(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                edges |= {known(a.name) for a in node.names if a.name.split(".")[0] == root}
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:  # relative
+                    base = name if is_package else name.rpartition(".")[0]
+                    for _ in range(node.level - 1):
+                        base = base.rpartition(".")[0]
+                    target = f"{base}.{node.module}" if node.module else base
+                else:
+                    target = node.module or ""
+                if target.split(".")[0] != root:
+                    continue
+                for alias in node.names:  # `from momba.x import y` may import module x.y
+                    full = f"{target}.{alias.name}"
+                    edges.add(full if full in modules else known(target))
+        graph[name] = edges - {name, None}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles of ``graph``: its strongly connected parts of two or more modules."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found = []
+
+    def visit(v: str) -> None:  # Tarjan's algorithm
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            part = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                part.append(w)
+                if w == v:
+                    break
+            if len(part) > 1:
+                found.append(sorted(part))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def layer(module: str) -> int:
+    """The index in :data:`LAYERS` of ``module``'s layer."""
+    best, where = -1, None
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for prefix in prefixes:
+            matches = module == prefix or (prefix != "momba" and module.startswith(prefix + "."))
+            if matches and len(prefix) > best:
+                best, where = len(prefix), i
+    if where is None:
+        raise AssertionError(f"{module} is in no layer of LAYERS; add it to one")
+    return where
+
+
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """The imports of ``graph`` from a layer into a higher one, as readable lines."""
+    return [
+        f"{a} ({LAYERS[layer(a)][0]}) imports {b} ({LAYERS[layer(b)][0]})"
+        for a in sorted(graph)
+        for b in sorted(graph[a])
+        if layer(b) > layer(a)
+    ]
+
+
+# ------------------------------------------------------------------------------------ tests
+def test_the_package_has_no_import_cycle():
+    found = cycles(import_graph(PACKAGE))
+    assert not found, "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
+
+
+def test_imports_go_down_the_layers():
+    graph = import_graph(PACKAGE)
+    assert len(graph) > 50  # every module was read
+    assert "momba.training.loop" in graph["momba.training.reevaluate"]
+    bottom = [m for m in graph if layer(m) == 0]
+    leaves = {"momba.deploy.extras", "momba.training.files", "momba.algorithms", "momba._lazy"}
+    assert all(not graph[m] for m in leaves & set(bottom)), "a bottom leaf imports momba"
+    assert not upward_imports(graph), "\n".join(upward_imports(graph))
+
+
+def test_the_checks_find_a_cycle_and_an_upward_import(tmp_path):
+    # a tiny package laid out like momba: a cycle through a lazy import, an upward import,
+    # and an import under TYPE_CHECKING that does not count
+    pkg = tmp_path / "momba"
+    (pkg / "training").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "config.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from momba.cli import x\n"
+    )
+    (pkg / "cli.py").write_text("from momba.training import loop\n")
+    (pkg / "training" / "__init__.py").write_text("")
+    (pkg / "training" / "loop.py").write_text(
+        "from momba.config import y\n\ndef f():\n    from momba import cli\n"
+    )
+    graph = import_graph(pkg)
+    assert graph["momba.config"] == set()
+    assert graph["momba.training.loop"] == {"momba.config", "momba.cli"}
+    assert cycles(graph) == [["momba.cli", "momba.training.loop"]]
+    assert upward_imports(graph) == ["momba.training.loop (training) imports momba.cli (cli)"]
+
+
+@pytest.mark.parametrize(
+    "statement",
+    [
+        "import momba",
+        "import momba.algorithms, momba.config",
+        "import momba.baselines",
+        "import momba.cli",
+    ],
+)
+def test_light_imports_load_neither_jax_nor_the_baselines_libraries(statement):
+    heavy = ("jax", "torch", "morl_baselines", "stable_baselines3")
+    code = f"{statement}; import sys; print([m for m in {heavy!r} if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", (statement, out.stdout, out.stderr)

@@ -126,7 +126,7 @@ def algo_dispatches(source: str, filename: str = "<source>") -> list[str]:
 #: Files still comparing ``algo`` with a name, each with its reason. The sweep-file parser
 #: asks whether a variant is momba's (it names a preset; a baseline's label defaults to its
 #: algo): ``algorithm(algo).baseline`` says the same, when that file is next edited.
-KNOWN_DISPATCH = {"momba/experiments/spec.py"}
+KNOWN_DISPATCH: set[str] = set()
 
 
 def test_the_registry_is_the_only_place_that_dispatches_on_algo():

@@ -45,7 +45,8 @@ from typing import Any
 
 import yaml
 
-from momba.config import ALGOS, Config, override, parse_seeds, preset
+from momba.algorithms import ALGOS, algorithm
+from momba.config import Config, override, parse_seeds, preset
 
 #: Keys of a sweep file.
 SWEEP_KEYS = (
@@ -130,8 +131,6 @@ class Sweep:
         place in :attr:`trials`, so a partly finished sweep still compares every variant
         on every env, chunk of seeds by chunk of seeds.
         """
-        from momba.algorithms import algorithm
-
         cells: dict[tuple[str, str], list[tuple[int, Trial]]] = {}
         tasks: list[tuple[int, tuple[Trial, ...]]] = []
         for index, trial in enumerate(self.trials):
@@ -171,6 +170,7 @@ def env_slug(env_id: str) -> str:
 
 def trial_id(label: str, env_id: str, seed: int) -> str:
     """The folder of a trial relative to the results root."""
+    # run_folder.seed_folder's layout, spelled here so that the driver never imports JAX
     return f"{label}/{env_slug(env_id)}/seed_{seed}"
 
 
@@ -267,14 +267,15 @@ def _parse_variant(item: Any, index: int) -> _Variant:
     algo = data.get("algo")
     if algo is not None and algo not in ALGOS:
         raise ValueError(f"{where}.algo={algo!r} is unknown; allowed: {', '.join(ALGOS)}")
-    if "preset" not in data and algo in (None, "momba"):
+    baseline = algo is not None and algorithm(algo).baseline
+    if "preset" not in data and not baseline:
         raise ValueError(f"{where} has no preset; a momba variant names one (see `momba presets`)")
     name = str(data.get("preset", "momba"))  # a baseline's own defaults ignore the preset
     try:
         preset(name)
     except ValueError as e:  # "unknown preset ...; allowed: ..."
         raise ValueError(f"{where}: {e}") from None
-    label = str(data.get("label", name if algo in (None, "momba") else algo))
+    label = str(data.get("label", algo if baseline else name))
     if not label or any(c in label for c in "/\\") or label.startswith("."):
         raise ValueError(
             f"{where}.label={label!r} is invalid; allowed: a non-empty name without slashes"

@@ -123,9 +123,7 @@ def algo_dispatches(source: str, filename: str = "<source>") -> list[str]:
     return found
 
 
-#: Files still comparing ``algo`` with a name, each with its reason. The sweep-file parser
-#: asks whether a variant is momba's (it names a preset; a baseline's label defaults to its
-#: algo): ``algorithm(algo).baseline`` says the same, when that file is next edited.
+#: Files still comparing ``algo`` with a name, each with its reason (none today).
 KNOWN_DISPATCH: set[str] = set()
 
 

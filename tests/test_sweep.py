@@ -509,7 +509,8 @@ def test_killed_driver_then_rerun(finished, tmp_path):
     assert result.ok
     actions = {o.trial.id: o.action for o in result.outcomes}
     for tid, state in left.items():
-        assert actions[tid] == {"finished": "skipped", "started": "resumed"}[state], tid
+        expected = {"finished": "skipped", "started": "resumed", "new": "trained"}[state]
+        assert actions[tid] == expected, tid
     for tid, files in finished_before.items():
         assert snapshot(root / tid) == files, tid
     assert_nothing_lost(trials)

@@ -103,9 +103,16 @@ class CriticVariant(abc.ABC):
         return jnp.take_along_axis(outputs, index, 0)[0]
 
 
+@dataclasses.dataclass(frozen=True)
 class _PerObjective:
-    """The vector rules: scalarise with ``ωᵀ``, and CAPQL's optional per-objective minimum."""
+    """The vector rules: scalarise with ``ωᵀ``, and CAPQL's optional per-objective minimum.
 
+    Attributes:
+        reward_dim: number of objectives ``d``.
+        elementwise: the clipped double Q picks per objective (CAPQL's rule).
+    """
+
+    reward_dim: int
     elementwise: bool
 
     def q_values(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
@@ -178,13 +185,9 @@ class ScalarCategorical(CriticVariant):
 class VectorCategorical(_PerObjective, ScalarCategorical):
     """One C51 head per objective on each critic's shared trunk.
 
-    Attributes:
-        reward_dim: number of objectives ``d``.
-        elementwise: the clipped double Q picks per objective (CAPQL's rule).
+    Fields: those of its scalar variant, then ``reward_dim`` and ``elementwise``
+    (:class:`_PerObjective`).
     """
-
-    reward_dim: int
-    elementwise: bool
 
     @property
     def output_shape(self) -> tuple[int, ...]:
@@ -250,13 +253,9 @@ class ScalarRegression(CriticVariant):
 class VectorRegression(_PerObjective, ScalarRegression):
     """One value per objective, mean squared error over the objectives (CAPQL).
 
-    Attributes:
-        reward_dim: number of objectives ``d``.
-        elementwise: the clipped double Q picks per objective (CAPQL's rule).
+    Fields: those of its scalar variant, then ``reward_dim`` and ``elementwise``
+    (:class:`_PerObjective`).
     """
-
-    reward_dim: int
-    elementwise: bool
 
     @property
     def output_shape(self) -> tuple[int, ...]:

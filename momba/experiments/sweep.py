@@ -1,7 +1,8 @@
-"""Running a sweep on Ray: one task per trial, resumable, with a status file.
+"""Running a sweep on Ray: one task per chunk of seeds, resumable, with a status file.
 
 :func:`run_sweep` expands a sweep file (:mod:`momba.experiments.spec`) and runs
-every trial that is not finished yet as a Ray task, on a local Ray instance
+every trial that is not finished yet in a Ray task (:func:`run_task`, up to
+``seeds_per_trial`` seeds of one cell together), on a local Ray instance
 (the default) or on the cluster at ``address``. Each trial is one run folder
 under the results root; the driver keeps ``ROOT/sweep.json`` up to date with
 the status of every trial.
@@ -231,30 +232,6 @@ def _use_compile_cache(cache_dir: str | None) -> None:
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-
-
-def run_trial(
-    config: Config,
-    folder: str | Path,
-    cache_dir: str | None = None,
-    lock: str | Path | None = None,
-    *,
-    exit_with_parent: bool = False,
-) -> dict[str, Any]:
-    """Bring one trial's folder to a finished run: :func:`run_task` of one trial.
-
-    Returns:
-        ``{"action": ..., "seconds": ..., "final": {...}}`` (see :func:`run_task`).
-
-    Raises:
-        ValueError: one line, when the folder cannot be used (see :func:`trial_state`)
-            or the run fails on bad input.
-    """
-    locks = None if lock is None else [lock]
-    (out,) = run_task([config], [folder], cache_dir, locks, exit_with_parent=exit_with_parent)
-    if "error" in out:
-        raise ValueError(out["error"])
-    return out
 
 
 def run_task(
@@ -572,7 +549,7 @@ def execute(
     outcomes = [TrialOutcome(t) for t in sweep.trials]
     with _root_lock(root):
         status = _StatusFile(sweep, outcomes)
-        todo: collections.deque[TrialOutcome] = collections.deque()
+        pending: set[str] = set()  # ids of the trials not finished on disk
         for o in outcomes:
             try:
                 state = trial_state(o.trial)
@@ -581,14 +558,13 @@ def execute(
             if state is not None and state.state == "finished":
                 o.status, o.action, o.final = "finished", "skipped", _final(o.trial.folder)
             else:
-                todo.append(o)
+                pending.add(o.trial.id)
         status.write()
-        if not todo:
+        if not pending:
             return SweepResult(sweep, outcomes)
         # A task with anything left to do runs whole: its finished seeds are skipped there
         # but stay in the vmapped batch, so that its started ones resume bit-identically.
         by_id = {o.trial.id: o for o in outcomes}
-        pending = {o.trial.id for o in todo}
         tasks = collections.deque(
             tuple(by_id[t.id] for t in task)
             for task in sweep.tasks
@@ -608,7 +584,7 @@ def execute(
         slots = trial_slots(ray.cluster_resources(), widest)
         bar = tqdm(
             total=len(outcomes),
-            initial=len(outcomes) - len(todo),
+            initial=len(outcomes) - len(pending),
             disable=not progress,
             unit="trial",
             desc=sweep.name,

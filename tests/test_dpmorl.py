@@ -230,10 +230,18 @@ def test_resume_is_refused(tmp_path):
     assert "\n" not in str(info.value) and "--algo dpmorl" in str(info.value)
 
 
-def test_dpmorl_trains_and_writes_a_front_the_report_reads(tmp_path):
+def test_dpmorl_trains_and_writes_a_front_the_report_reads(tmp_path, monkeypatch):
+    import tempfile
+
     from momba.baselines import train_baseline
     from momba.baselines.utilities import load_utilities
     from momba.report.collect import read_run
+
+    # SB3's default logger would leave an empty SB3-<time> folder per policy in the tempdir
+    scratch = tmp_path / "tempdir"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
 
     # 2 policies x 512 steps a round; 1500 steps are 2 rounds (2048 steps, rounded up)
     config = Config(
@@ -265,6 +273,7 @@ def test_dpmorl_trains_and_writes_a_front_the_report_reads(tmp_path):
     assert (out / "front.png").is_file() and (out / "baseline.log").is_file()
     run = read_run(out)
     assert run.algo == "dpmorl" and run.finished
+    assert list(scratch.iterdir()) == []  # nothing written outside the run folder
     np.testing.assert_allclose(run.hv, [r["hv"] for r in rows])
 
 

@@ -335,6 +335,7 @@ class DPMORLRun:
 
     def __init__(self, config: Config, ppo: dict[str, Any], loop: dict[str, Any]):
         from stable_baselines3 import PPO
+        from stable_baselines3.common.logger import Logger
 
         check_settings(ppo, loop)
         self.config, self.ppo, self.loop = config, dict(ppo), dict(loop)
@@ -366,9 +367,11 @@ class DPMORLRun:
                 loop["augment_state"],
             )
             self.envs.append(env)
-            self.models.append(
-                PPO("MlpPolicy", env, **ppo, verbose=0, seed=config.seed + i, device="cpu")
-            )
+            model = PPO("MlpPolicy", env, **ppo, verbose=0, seed=config.seed + i, device="cpu")
+            # SB3's default logger makes an empty tempdir/SB3-<time> folder at each model's
+            # first learn(); an output-less logger writes nothing (baseline.log has the record).
+            model.set_logger(Logger(folder=None, output_formats=[]))
+            self.models.append(model)
 
     @property
     def num_timesteps(self) -> int:

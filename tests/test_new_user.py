@@ -259,6 +259,19 @@ def test_help_texts(capsys):
     assert "Train one seed and" not in text and "several together with --seeds" in text
 
 
+COMMANDS = ["train", "evaluate", "presets", "params", "sweep", "report", "pick", "play", "export"]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_help_text_is_plain(capsys, command):
+    """No reST markup and no doubled ``%`` (argparse prints a description's ``%%`` as is)."""
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = capsys.readouterr().out
+    assert text.startswith(f"usage: momba {command}")
+    assert "``" not in text and "%%" not in text
+
+
 # ------------------------------------------------------------------------------- progress
 def test_restart_rate_drops_the_warm_up_from_the_eta():
     clock = [0.0]

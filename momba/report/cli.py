@@ -26,7 +26,7 @@ def add_parser(subparsers) -> None:
         "report",
         help="tables and figures from finished run folders (nothing is re-run)",
         description="Read every run folder under RESULTS_ROOT and write a Markdown report "
-        "with per-task and aggregate IQMs (95%% stratified-bootstrap CIs, rliable), training "
+        "with per-task and aggregate IQMs (95% stratified-bootstrap CIs, rliable), training "
         "curves, Pareto fronts, the normalisation ablation (Shapley values) and the "
         "critic-size study.",
     )

@@ -209,6 +209,22 @@ def test_report_values(report):
     assert float(per_task[(ENV_B, "capql")]["hv_normalised_mean"]) == pytest.approx(0.4)
     assert per_task[(ENV_B, "gpi-ls")]["algo"] == "gpi-ls"
 
+    per_step = {
+        (r["env_id"], r["label"], int(r["step"])): r for r in _csv(out / "tables" / "per_step.csv")
+    }
+    ref_b = REF_HV[ENV_B]
+    for step in STEPS:  # capql's seeds end at 0.3 and 0.5 x the reference; both ramp alike
+        frac = 0.1 + 0.9 * step / 1000
+        row = per_step[(ENV_B, "capql", step)]
+        assert row["seeds"] == "0 1" and float(row["hv_mean"]) == pytest.approx(0.4 * ref_b * frac)
+        per_seed = [float(v) for v in row["hv_per_seed"].split()]
+        assert per_seed == pytest.approx([0.3 * ref_b * frac, 0.5 * ref_b * frac], rel=1e-5)
+        assert float(row["hv_ratio"]) == pytest.approx(0.4)
+        assert float(row["eum_ratio"]) == pytest.approx(0.4)
+        assert float(per_step[(ENV_B, "momba", step)]["hv_ratio"]) == pytest.approx(1.0)
+    assert per_step[(ENV_B, "momba", 1000)]["seeds"] == "0 1"  # the unfinished seed 2 is not used
+    assert "## Scores at each evaluation step" in report.read_text()
+
     curves = [r for r in _csv(out / "tables" / "curves.csv") if r["label"] == "momba"]
     hv_a = [float(r["iqm"]) for r in curves if r["env_id"] == ENV_A and r["metric"] == "hv"]
     assert hv_a == pytest.approx([100.0, 550.0, 1000.0])  # steps 0, 500, 1000

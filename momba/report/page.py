@@ -29,6 +29,7 @@ from momba.report.tables import METRICS, NORM_PRESETS, Analysis, analyse
 TABLES = (
     "runs",
     "per_task",
+    "per_step",
     "curves",
     "reference_means",
     "aggregate",
@@ -158,6 +159,7 @@ def build_tables(analysis: Analysis) -> dict[str, list[dict[str, Any]]]:
     return {
         "runs": runs,
         "per_task": per_task,
+        "per_step": per_step_table(analysis),
         "curves": curves,
         "reference_means": reference_means,
         "aggregate": aggregate,
@@ -165,6 +167,47 @@ def build_tables(analysis: Analysis) -> dict[str, list[dict[str, Any]]]:
         "shapley": shapley,
         "critic_size": critic_size,
     }
+
+
+def per_step_table(analysis: Analysis) -> list[dict[str, Any]]:
+    """HV and EUM of every (task, variant) at each evaluation step its seeds share.
+
+    One record per (task, variant, step): ``{metric}_mean`` (mean over seeds),
+    ``{metric}_per_seed`` (the seeds' values in the order of ``seeds``, space-separated) and
+    ``{metric}_ratio``: the mean over the reference variant's mean at the same step on the same
+    task (empty where the reference did not evaluate that step, or its mean is 0).
+    """
+    col = analysis.collection
+    rows: list[dict[str, Any]] = []
+    for env in col.env_ids:
+        ref = analysis.groups.get((env, analysis.reference))
+        ref_mean: dict[str, dict[int, float]] = {metric: {} for metric in METRICS}
+        if ref is not None:
+            for metric in METRICS:
+                means = getattr(ref.group, metric).mean(0).tolist()
+                ref_mean[metric] = dict(zip(ref.group.steps.tolist(), means, strict=True))
+        for label in analysis.labels:
+            gs = analysis.groups.get((env, label))
+            if gs is None:
+                continue
+            g = gs.group
+            for t, step in enumerate(g.steps.tolist()):
+                row: dict[str, Any] = {
+                    "env_id": env,
+                    "label": label,
+                    "step": int(step),
+                    "num_seeds": len(g.runs),
+                    "seeds": " ".join(map(str, g.seeds)),
+                }
+                for metric in METRICS:
+                    values = getattr(g, metric)[:, t]
+                    mean = float(values.mean())
+                    base = ref_mean[metric].get(step)
+                    row[f"{metric}_mean"] = mean
+                    row[f"{metric}_per_seed"] = " ".join(f"{float(v):.6g}" for v in values)
+                    row[f"{metric}_ratio"] = mean / base if base else ""
+                rows.append(row)
+    return rows
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
@@ -388,6 +431,43 @@ def _markdown(
                     "HV IQM [95% CI]",
                     "EUM IQM [95% CI]",
                     "mean normalised HV",
+                ],
+                rows,
+            ),
+            "",
+        ]
+
+    md += [
+        "## Scores at each evaluation step",
+        "",
+        f"Mean over seeds (each seed's value in brackets) and the ratio of that mean to "
+        f"`{ref}`'s mean at the same step, at every step all seeds of a variant evaluated.",
+        "",
+    ]
+    for env in col.env_ids:
+        rows = [
+            [
+                f"`{r['label']}`",
+                str(r["step"]),
+                f"{_num(r['hv_mean'])} ({', '.join(r['hv_per_seed'].split())})",
+                f"{r['hv_ratio']:.2f}" if r["hv_ratio"] != "" else "–",
+                f"{_num(r['eum_mean'])} ({', '.join(r['eum_per_seed'].split())})",
+                f"{r['eum_ratio']:.2f}" if r["eum_ratio"] != "" else "–",
+            ]
+            for r in tables["per_step"]
+            if r["env_id"] == env
+        ]
+        md += [
+            f"### {env}",
+            "",
+            _md_table(
+                [
+                    "variant",
+                    "step",
+                    "HV mean (per seed)",
+                    f"HV / {ref}",
+                    "EUM mean (per seed)",
+                    f"EUM / {ref}",
                 ],
                 rows,
             ),

@@ -49,6 +49,11 @@ def _num(x: float) -> str:
     return f"{x:.4g}"
 
 
+def _seeds(values: str) -> str:
+    """A ``per_seed`` cell (space-separated numbers) as ``a, b, ...`` in :func:`_num`'s format."""
+    return ", ".join(_num(float(v)) for v in values.split())
+
+
 def _ci(point: float, low: float, high: float) -> str:
     return f"{_num(point)} [{_num(low)}, {_num(high)}]"
 
@@ -449,9 +454,9 @@ def _markdown(
             [
                 f"`{r['label']}`",
                 str(r["step"]),
-                f"{_num(r['hv_mean'])} ({', '.join(r['hv_per_seed'].split())})",
+                f"{_num(r['hv_mean'])} ({_seeds(r['hv_per_seed'])})",
                 f"{r['hv_ratio']:.2f}" if r["hv_ratio"] != "" else "–",
-                f"{_num(r['eum_mean'])} ({', '.join(r['eum_per_seed'].split())})",
+                f"{_num(r['eum_mean'])} ({_seeds(r['eum_per_seed'])})",
                 f"{r['eum_ratio']:.2f}" if r["eum_ratio"] != "" else "–",
             ]
             for r in tables["per_step"]

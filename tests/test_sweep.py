@@ -290,6 +290,23 @@ def test_dry_run_prints_trials_and_bad_files_exit_2(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "8 trials" in out and "capql/momba-HalfCheetah-v4/seed_1" in out and "8 new" in out
     assert not (tmp_path / "r").exists()
+    root = str(tmp_path / "r")
+    assert cli("sweep", str(path), "--root", root, "--dry-run", "--only", "capql") == 0
+    out = capsys.readouterr().out
+    trial_lines = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
+    assert "4 trials" in out and "4 new" in out and len(trial_lines) == 4
+    assert all(line.startswith("capql/") for line in trial_lines)
+    sub = load_sweep(path, root=tmp_path / "r").only(["capql"])
+    full = load_sweep(path, root=tmp_path / "r")
+    assert sub.trials == [t for t in full.trials if t.config.label == "capql"]  # same order
+    assert cli("sweep", str(path), "--dry-run", "--only", "capql,mlp") == 2
+    err = capsys.readouterr().err.strip()
+    assert (
+        err
+        == "momba sweep: error: --only 'mlp' is not a variant of sweep tiny; allowed: momba, capql"
+    )
+    assert cli("sweep", str(path), "--dry-run", "--only", ",") == 2
+    assert "--only names no variant; allowed: momba, capql" in capsys.readouterr().err
     bad = write_yaml(tmp_path / "bad.yaml", {**TINY, "variants": ["nope"]})
     assert cli("sweep", str(bad), "--dry-run") == 2
     assert "momba sweep: error: variants[0]: unknown preset 'nope'" in capsys.readouterr().err

@@ -50,6 +50,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="at most N trials at once (default: as many as the Ray resources allow)",
     )
     p.add_argument(
+        "--only",
+        default=None,
+        metavar="LABELS",
+        help="run only the trials of these variants (comma-separated labels, e.g. "
+        "momba-fast,capql-mb); the same command without --only later runs the rest",
+    )
+    p.add_argument(
         "--dry-run", action="store_true", help="print the trials and their state; run nothing"
     )
     p.add_argument(
@@ -102,6 +109,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         sweep = load_sweep(args.sweep_file, scale=args.scale, root=args.root)
+        if args.only is not None:
+            sweep = sweep.only([label.strip() for label in args.only.split(",") if label.strip()])
         if args.dry_run:
             print(dry_run(sweep))
             return 0

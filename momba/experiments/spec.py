@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -145,6 +145,32 @@ class Sweep:
                 chunk = members[start : start + n]
                 tasks.append((chunk[0][0], tuple(trial for _, trial in chunk)))
         return [task for _, task in sorted(tasks, key=lambda item: item[0])]
+
+    @property
+    def labels(self) -> list[str]:
+        """The variants' labels, in the sweep file's order."""
+        return list(dict.fromkeys(t.config.label for t in self.trials))
+
+    def only(self, labels: Sequence[str]) -> Sweep:
+        """The same sweep restricted to the trials of the variants ``labels``.
+
+        The trials keep their configs, folders and order, so running a subset first and the
+        whole sweep later trains every trial once (``momba sweep --only``).
+
+        Raises:
+            ValueError: one line naming a label that is not a variant of this sweep.
+        """
+        known = self.labels
+        if not labels:
+            raise ValueError(f"--only names no variant; allowed: {', '.join(known)}")
+        for label in labels:
+            if label not in known:
+                raise ValueError(
+                    f"--only {label!r} is not a variant of sweep {self.name}; "
+                    f"allowed: {', '.join(known)}"
+                )
+        keep = [t for t in self.trials if t.config.label in set(labels)]
+        return dataclasses.replace(self, trials=keep)
 
     def task_resources(self, size: int, node_cpus: float | None = None) -> dict[str, float]:
         """Ray resources of a task of ``size`` seeds: they scale with the chunk.

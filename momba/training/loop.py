@@ -29,7 +29,7 @@ import numpy as np
 from momba.agent import Agent, ReplayBuffer, compiled, compiled_seeds, seed_slice, stack_states
 from momba.algorithms import algorithm
 from momba.config import Config, from_dict
-from momba.envs import make_batched_env, make_env, num_objectives, objective_names
+from momba.envs import make_batched_env, make_env, num_objectives
 from momba.evaluation import FrontEvaluation, evaluate_front
 from momba.evaluation.preferences import check_num_preferences, equally_spaced_preferences
 from momba.training.checkpoint import (
@@ -193,7 +193,6 @@ class Trainer:
         self.template = states[0]
         self.state = stack_states(states)
         self.eval_prefs = equally_spaced_preferences(self.agent.reward_dim, c.eval_prefs)
-        self.objective_names = objective_names(c.env_id, self.agent.reward_dim)
         self.eval_env = None
         self.wall_s = 0.0  # wall-clock seconds of all sessions of this (joint) run
         self.clock = Clock()  # this session's (run() starts it anew)

@@ -169,8 +169,10 @@ class Sweep:
                     f"--only {label!r} is not a variant of sweep {self.name}; "
                     f"allowed: {', '.join(known)}"
                 )
-        keep = [t for t in self.trials if t.config.label in set(labels)]
-        return dataclasses.replace(self, trials=keep)
+        wanted = set(labels)
+        return dataclasses.replace(
+            self, trials=[t for t in self.trials if t.config.label in wanted]
+        )
 
     def task_resources(self, size: int, node_cpus: float | None = None) -> dict[str, float]:
         """Ray resources of a task of ``size`` seeds: they scale with the chunk.

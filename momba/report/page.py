@@ -209,7 +209,7 @@ def per_step_table(analysis: Analysis) -> list[dict[str, Any]]:
                     mean = float(values.mean())
                     base = ref_mean[metric].get(step)
                     row[f"{metric}_mean"] = mean
-                    row[f"{metric}_per_seed"] = " ".join(f"{float(v):.6g}" for v in values)
+                    row[f"{metric}_per_seed"] = " ".join(repr(float(v)) for v in values)
                     row[f"{metric}_ratio"] = mean / base if base else ""
                 rows.append(row)
     return rows
@@ -450,34 +450,22 @@ def _markdown(
         "",
     ]
     for env in col.env_ids:
-        rows = [
-            [
-                f"`{r['label']}`",
-                str(r["step"]),
-                f"{_num(r['hv_mean'])} ({_seeds(r['hv_per_seed'])})",
-                f"{r['hv_ratio']:.2f}" if r["hv_ratio"] != "" else "–",
-                f"{_num(r['eum_mean'])} ({_seeds(r['eum_per_seed'])})",
-                f"{r['eum_ratio']:.2f}" if r["eum_ratio"] != "" else "–",
-            ]
-            for r in tables["per_step"]
-            if r["env_id"] == env
-        ]
-        md += [
-            f"### {env}",
-            "",
-            _md_table(
-                [
-                    "variant",
-                    "step",
-                    "HV mean (per seed)",
-                    f"HV / {ref}",
-                    "EUM mean (per seed)",
-                    f"EUM / {ref}",
-                ],
-                rows,
-            ),
-            "",
-        ]
+        rows = []
+        for r in tables["per_step"]:
+            if r["env_id"] != env:
+                continue
+            cells = [f"`{r['label']}`", str(r["step"])]
+            for m in METRICS:
+                ratio = r[f"{m}_ratio"]
+                cells += [
+                    f"{_num(r[f'{m}_mean'])} ({_seeds(r[f'{m}_per_seed'])})",
+                    f"{ratio:.2f}" if ratio != "" else "–",
+                ]
+            rows.append(cells)
+        headers = ["variant", "step"]
+        for m in METRICS:
+            headers += [f"{m.upper()} mean (per seed)", f"{m.upper()} / {ref}"]
+        md += [f"### {env}", "", _md_table(headers, rows), ""]
 
     md += [
         "## Training curves",

@@ -519,6 +519,18 @@ def test_report_figures(tmp_path, monkeypatch):
     figures.plot_curves(analysis, env_id, tmp_path / "curves")
     legend = [t.get_text() for t in captured[-1].axes[1].get_legend().get_texts()]
     assert "momba (1 seed: no CI)" in legend
+    steps_axis = captured[-1].axes[0].xaxis
+    captured[-1].canvas.draw()
+    ticks = [t.get_text() for t in steps_axis.get_ticklabels() if t.get_text()]
+    assert "1k" in ticks and "1000" not in ticks  # engineering notation: 0, 500, 1k
+    # variants that sit next to each other in a sweep file get distinct hues, not two shades
+    # of one (tab20's neighbours); the reference is black
+    hues = figures.colours(["momba", "momba-fast", "capql-mb"], "capql-mb")
+    assert hues["capql-mb"] == (0.0, 0.0, 0.0, 1.0)
+    from matplotlib.colors import rgb_to_hsv
+
+    first, second = (rgb_to_hsv(hues[k][:3])[0] for k in ("momba", "momba-fast"))
+    assert abs(first - second) > 0.05, (first, second)  # tab20's 0 and 1: both 0.57
     figures.plot_aggregate(analysis, tmp_path / "aggregate")
     ticks = [t.get_text() for t in captured[-1].axes[0].get_yticklabels()]
     assert ticks and all(t.endswith("(1 seed: no CI)") for t in ticks)

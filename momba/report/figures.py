@@ -70,11 +70,18 @@ def _save(fig, stem: Path) -> list[Path]:
 
 
 def colours(labels: Sequence[str], reference: str) -> dict[str, tuple[float, ...]]:
-    """A fixed colour per label: black for the reference, ``tab20`` for the others."""
+    """A fixed colour per label: black for the reference, distinct hues for the others.
+
+    Up to ten other labels take ``tab10`` (ten distinct hues); more take ``tab20``, whose
+    neighbours are a dark and a light shade of one hue, so its even entries come first.
+    """
     plt = _pyplot()
-    cmap = plt.get_cmap("tab20")
     others = [label for label in labels if label != reference]
-    out = {label: cmap(i % 20) for i, label in enumerate(others)}
+    if len(others) <= 10:
+        cmap, order = plt.get_cmap("tab10"), list(range(10))
+    else:
+        cmap, order = plt.get_cmap("tab20"), list(range(0, 20, 2)) + list(range(1, 20, 2))
+    out = {label: cmap(order[i % len(order)]) for i, label in enumerate(others)}
     out[reference] = (0.0, 0.0, 0.0, 1.0)
     return out
 
@@ -86,6 +93,8 @@ def plot_curves(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
     seeds, bands its 95% stratified-bootstrap interval.
     """
     plt = _pyplot()
+    from matplotlib.ticker import EngFormatter
+
     labels = [label for label in analysis.labels if (env_id, label) in analysis.groups]
     colour = colours(analysis.labels, analysis.reference)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
@@ -111,6 +120,9 @@ def plot_curves(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
             no_data(ax)
         ax.set_xlabel("environment steps")
         ax.set_ylabel(f"{name} (IQM over seeds)")
+        # 0, 5k, 10k, ..., 1M: full digits run into each other at 20k or 1M steps
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+        ax.tick_params(labelsize=TICK_SIZE)
         ax.grid(alpha=0.3)
     if labels:
         axes[1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)

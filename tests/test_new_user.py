@@ -531,6 +531,11 @@ def test_report_figures(tmp_path, monkeypatch):
 
     first, second = (rgb_to_hsv(hues[k][:3])[0] for k in ("momba", "momba-fast"))
     assert abs(first - second) > 0.05, (first, second)  # tab20's 0 and 1: both 0.57
+    # seeds in the fronts: dark enough to see on white (viridis's yellow end has luminance 0.87)
+    for n in (2, 5, 10):
+        seeds = figures.seed_colours(n)
+        luminance = [0.2126 * r + 0.7152 * g + 0.0722 * b for r, g, b, _ in seeds]
+        assert len(set(seeds)) == n and max(luminance) < 0.72, luminance
     figures.plot_aggregate(analysis, tmp_path / "aggregate")
     ticks = [t.get_text() for t in captured[-1].axes[0].get_yticklabels()]
     assert ticks and all(t.endswith("(1 seed: no CI)") for t in ticks)

@@ -86,6 +86,15 @@ def colours(labels: Sequence[str], reference: str) -> dict[str, tuple[float, ...
     return out
 
 
+def seed_colours(n: int) -> list[tuple[float, ...]]:
+    """``n`` RGBA colours, one per seed, from viridis's dark blue to its green.
+
+    viridis's pale yellow end (above 0.75) is hard to see on a white page, so it is left out.
+    """
+    cmap = _pyplot().get_cmap("viridis")
+    return [cmap(0.75 * s / max(1, n - 1)) for s in range(n)]
+
+
 def plot_curves(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
     """HV and EUM against environment steps on one task, one line per variant.
 
@@ -190,12 +199,10 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
         layout="constrained",
     )
     flat = axes.ravel()
-    cmap = plt.get_cmap("viridis")
     for label, (i, j), k in cells:
         ax = flat[k]
         runs = fronts[label]
-        for s, (seed, returns) in enumerate(runs):
-            c = cmap(s / max(1, len(runs) - 1))
+        for c, (seed, returns) in zip(seed_colours(len(runs)), runs, strict=True):
             ax.scatter(
                 returns[:, i], returns[:, j], s=6, color=c, alpha=0.5, lw=0, label=f"seed {seed}"
             )

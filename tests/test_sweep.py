@@ -137,7 +137,8 @@ def test_every_shipped_sweep_expands_at_both_scales():
 
 def test_learning_benchmark_sweep():
     full, cpu = (load_sweep(REPO / "sweeps/learning.yaml", scale=s) for s in (None, "cpu"))
-    envs = {"momba/Walker2d-v4", "momba/Hopper-v4", "momba/HalfCheetah-v4"}
+    envs = {"momba/Walker2d-v4", "momba/Hopper-v4", "momba/HalfCheetah-v4", "momba/Ant-v4"}
+    envs |= {"momba/Swimmer-v4", "momba/Humanoid-v4", "momba/Hopper-v3"}  # the paper's seven
     for sweep in (full, cpu):
         assert {t.config.env_id for t in sweep.trials} == envs
         assert {t.config.seed for t in sweep.trials} == {0, 1}
@@ -148,12 +149,13 @@ def test_learning_benchmark_sweep():
             "capql": "momba",
             "capql-mb": "capql-mb",
         }
-        assert len(sweep.trials) == 4 * 3 * 2
+        assert len(sweep.trials) == 4 * 7 * 2
     assert {(t.config.steps, t.config.eval_every) for t in full.trials} == {(1_000_000, 50_000)}
     assert {(t.config.eval_prefs, t.config.eval_episodes) for t in full.trials} == {(100, 5)}
     assert {(t.config.steps, t.config.eval_every) for t in cpu.trials} == {(20_000, 5_000)}
     assert {(t.config.eval_prefs, t.config.eval_episodes) for t in cpu.trials} == {(20, 2)}
     assert cpu.resources["num_cpus"] == 2  # one trial at a time on a 2-core machine
+    assert cpu.seeds_per_trial == 1  # the committed results' grouping: digits depend on it
 
 
 @pytest.mark.parametrize("path", PAPER_SWEEPS, ids=[p.stem for p in PAPER_SWEEPS])

@@ -430,6 +430,7 @@ class _StatusFile:
         self.path = sweep.root / STATUS_NAME
 
     def write(self) -> None:
+        from momba.provenance import provenance
         from momba.training.files import atomic_write
 
         counts = collections.Counter(o.status for o in self.outcomes)
@@ -439,6 +440,7 @@ class _StatusFile:
             "scale": self.sweep.scale,
             "root": str(self.sweep.root.resolve()),
             "updated": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+            "provenance": provenance(),
             "counts": dict(sorted(counts.items())),
             "trials": [o.to_dict() for o in self.outcomes],
         }

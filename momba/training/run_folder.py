@@ -3,7 +3,8 @@
 Layout (format version :data:`FORMAT_VERSION`)::
 
     RUN/
-      config.json          {"momba_format": 1, "momba_version": ..., "config": {...}}
+      config.json          {"momba_format": 1, "momba_version": ..., "config": {...},
+                            "provenance": {...}}  (commit, libraries, CPU: momba.provenance)
       metrics.csv          one row per evaluation (see :data:`METRIC_COLUMNS`)
       fronts/step_000005000.npz   raw result of each evaluation (FrontEvaluation arrays)
       front.png            the latest front
@@ -239,9 +240,19 @@ class RunFolder:
             version: the momba version writing the run.
             extra: more top-level keys for ``config.json`` (e.g. a baseline's own
                 hyperparameters under ``"baseline"``); :meth:`read_config` ignores them.
+
+        ``config.json`` also records where the run was made (:func:`momba.provenance.provenance`:
+        git commit, library versions, CPU model and instruction set) under ``"provenance"``.
         """
+        from momba.provenance import provenance
+
         self.check_new(config_dict)
-        record = {"momba_format": FORMAT_VERSION, "momba_version": version, "config": config_dict}
+        record = {
+            "momba_format": FORMAT_VERSION,
+            "momba_version": version,
+            "config": config_dict,
+            "provenance": provenance(),
+        }
         for key, value in (extra or {}).items():
             if key in record:
                 raise ValueError(f"extra config.json key {key!r} is reserved; allowed: other keys")

@@ -388,11 +388,15 @@ _CAPQL: dict[str, Any] = {
 }
 
 #: Beyond the paper (docs/agent.md, "Critic diagnostics and momba-fast"): the same networks,
-#: categorical scalarised critic, support and target entropy, with the initial temperature in
-#: the scaled reward's units. With the paper's α₀ = 0.2 the soft term −α log π (≈ 0.7 per step
-#: on Walker2d) dwarfs the scaled reward (≈ 0.03), so the soft return sits far above v_max and
-#: the target is clipped on the top atom for tens of thousands of updates (measured).
-#: α₀ = 0.2 · (1 − γ) · v_max = 0.01 keeps the target inside the support (measured).
+#: categorical scalarised critic, support and target entropy, with α₀ = 0.01. With the paper's
+#: α₀ = 0.2 the soft term −α log π (≈ 0.7 per step on Walker2d) dwarfs the scaled reward
+#: (≈ 0.03), so the soft return sits far above v_max and the target is clipped on the top atom
+#: for tens of thousands of updates (measured). α already multiplies −log π in the scaled
+#: reward's units (no unit conversion): the soft return α·H/(1 − γ) must fit inside the ±5
+#: support beside a reward return of at most ≈ 3; with the measured H ≈ 3.5–3.9 nats and
+#: γ = 0.99 that gives α ≲ 0.013 (≲ 0.005 leaving room for the whole reward return), and
+#: 0.01 is SimbaV2's own initial temperature. Picked on Walker2d seed 0, one of the learning
+#: benchmark's cells.
 _MOMBA_FAST: dict[str, Any] = {"agent.alpha_init": 0.01}
 
 #: The MLP cells of the critic-loss ablation (Fig. "critic scaling"): CAPQL's 2x256 MLP

@@ -306,7 +306,9 @@ class Agent:
           ``ce``: the projected target mass on the lowest / highest atom; ``mse``: the fraction
           of targets below ``v_min`` / above ``v_max`` (the support a categorical critic would
           have). Near 1: the target is clipped at that end and carries no information.
-        * ``soft_term``: the mean entropy bonus ``−α log π(a'|s', ω)``, in scaled-return units.
+        * ``soft_term``: the mean entropy bonus ``−α log π(a'|s', ω)``, in scaled-return units,
+          as it enters the target before the bootstrap's ``γ(1 − term)`` factor (the target
+          adds ``γ(1 − term)·soft_term``).
         * ``reward_term``: the mean ``ρ = ωᵀ r̃``, where ``r̃`` is the scaled reward (SPEC §2.3),
           or the raw one when ``reward_scaling`` is off.
         """

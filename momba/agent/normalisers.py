@@ -39,9 +39,13 @@ def update_obs_norm(stats: ObsNormState, obs: jax.Array) -> ObsNormState:
 
     ``δ = o − μ_{t−1};  μ_t = μ_{t−1} + δ/t;  σ²_t = σ²_{t−1} + (δ·(o − μ_t) − σ²_{t−1})/t``,
     so ``σ²_t`` is exactly the population variance of the ``t`` observations seen (the
-    starting ``σ² = 1`` has weight ``t − 1 = 0`` at the first step). The paper's ``δ²`` form
-    instead overstates the variance by ``(t−1)/t·δ²`` per step, which for a dimension with a
-    large mean (Hopper's height ≈ 1.25, Ant's quaternion w ≈ 1) lasts thousands of steps.
+    starting ``σ² = 1`` has weight ``t − 1 = 0`` at the first step). Since
+    ``o − μ_t = δ·(t−1)/t``, the exact increment is ``(δ²·(t−1)/t − σ²_{t−1})/t``; the paper's
+    ``δ²`` form, ``σ²_t = σ²_{t−1} + (δ² − σ²_{t−1})/t``, exceeds it by ``δ²/t²`` at every
+    step. The excesses add up to ``(1/t)·Σ_{s≤t} δ_s²/s`` after ``t`` steps; the first step
+    alone (``δ_1 = o_1``, as ``μ_0 = 0``) leaves ``o_1²/t``, so on a dimension with a large
+    mean (Hopper's height ≈ 1.25, Ant's quaternion w ≈ 1) the overstatement lasts thousands
+    of steps.
     """
     t = stats.count + 1.0
     obs = obs.astype(jnp.float32)
@@ -79,7 +83,13 @@ def update_reward_scale(
     """``G ← γG + r``; ``M ← max(M, |G|)``; then ``G ← 0`` if the episode ended (SPEC §2.3).
 
     The order is accumulate, take the maximum, reset: the last reward of an episode counts
-    toward that episode's return, and the next episode starts from ``G = 0``.
+    toward that episode's return, and the next episode starts from ``G = 0``. This is a
+    deliberate departure from SimbaV2's reward normaliser (``RewardNormalizer`` in
+    ``scale_rl/agents/wrappers/normalization.py``: ``G ← γ(1 − terminated)G + r``, then the
+    maximum, with the flag of the step whose reward is added) and from SPEC §2.3's formula
+    read the same way: there the episode's return is dropped before its terminal reward is
+    added, which then starts the next episode's return. SimbaV2 also resets on termination
+    only; here ``done`` is terminated or truncated, as SPEC §2.3 says.
 
     Args:
         stats: current statistics.

@@ -64,7 +64,8 @@ TRAIN_COLUMNS = (
 #: ``target_mass_vmin``/``target_mass_vmax`` the batch-mean projected target mass on the
 #: lowest/highest atom (MSE critics: the fraction of targets below ``v_min``/above
 #: ``v_max``; vector critics: averaged over objectives), ``soft_term`` the mean entropy
-#: bonus ``−α log π(a'|s', ω)`` and ``reward_term`` the mean ``ρ = ωᵀ r̃``, both in
+#: bonus ``−α log π(a'|s', ω)`` (without the bootstrap's ``γ(1 − term)`` factor, which the
+#: target applies to it) and ``reward_term`` the mean ``ρ = ωᵀ r̃``, both in
 #: scaled-return units. Baselines leave the training columns empty.
 METRIC_COLUMNS = (
     "step",

@@ -243,3 +243,37 @@ def test_pgmorl_trains_and_writes_a_run_folder(tmp_path):
     assert front["preferences"].shape == (4, 2)  # the population's own weights
     assert front["eum_preferences"].shape == (4, 2)  # EUM over the standard preferences
     np.testing.assert_allclose(front["preferences"].sum(1), 1.0)
+
+
+@needs_extra
+def test_papers_baseline_sizes_are_means_over_the_seven_tasks():
+    """The Momba paper's per-policy sizes of the baselines are each network's mean size over
+    the seven tasks: DPMORL 17,477 (SB3's default MlpPolicy), PGMORL 17,551, CAPQL 258,723,
+    GPI-LS 259,119 (docs/baselines.md). Built from the classes the runs build; nothing trained.
+    """
+    import gymnasium as gym
+    from morl_baselines.multi_policy.capql import capql
+    from morl_baselines.multi_policy.gpi_pd import gpi_pd_continuous_action as gpi
+    from morl_baselines.single_policy.ser.mo_ppo import MOPPONet
+    from stable_baselines3 import PPO
+
+    from momba.baselines.session import count_params
+    from momba.envs import MOMBA_ENV_IDS
+
+    sizes = {"dpmorl": [], "pgmorl": [], "capql-mb": [], "gpi-ls": []}
+    for env_id in MOMBA_ENV_IDS:
+        env = gym.make(env_id)
+        o, a = env.observation_space.shape[0], env.action_space.shape[0]
+        d, space = int(env.unwrapped.reward_space.shape[0]), env.action_space
+        sizes["dpmorl"].append(count_params(PPO("MlpPolicy", env, device="cpu").policy))
+        sizes["pgmorl"].append(count_params(MOPPONet((o,), (a,), d, [64, 64])))
+        for algo, lib in (("capql-mb", capql), ("gpi-ls", gpi)):
+            q_nets = [lib.QNetwork(o, a, d, [256, 256]) for _ in range(2)]
+            sizes[algo].append(count_params(lib.Policy(o, d, a, space, [256, 256]), *q_nets))
+        env.close()
+    assert MOMBA_ENV_IDS[2] == "momba/Hopper-v4"
+    # Hopper-v4: the counts the runs themselves report (docs/baselines.md)
+    assert [sizes[k][2] for k in sizes] == [10_119, 10_184, 212_234, 213_511]
+    assert sizes["dpmorl"] == [12_497, 11_085, 10_119, 10_119, 9_669, 11_085, 57_763]
+    means = {k: round(float(np.mean(v))) for k, v in sizes.items()}
+    assert means == {"dpmorl": 17_477, "pgmorl": 17_551, "capql-mb": 258_723, "gpi-ls": 259_119}

@@ -159,6 +159,42 @@ def test_same_seed_same_first_policy_update():
     assert any(not np.array_equal(a[k], c[k]) for k in a)
 
 
+def test_authors_ppo_setting_reaches_sb3s_ppo(tmp_path):
+    from momba.baselines import train_baseline
+    from momba.baselines.dpmorl import AUTHORS_PPO, DEFAULTS, TRAIN_DEFAULTS, DPMORLRun
+
+    # the default stays SB3's n_epochs=10 on one env per policy; the authors' is an option
+    assert DEFAULTS["n_epochs"] == 10 and TRAIN_DEFAULTS["num_envs"] == 1
+    assert AUTHORS_PPO == {"n_epochs": 5, "num_envs": 20}
+    ppo = {**DEFAULTS, "n_steps": 32, "batch_size": 32, "n_epochs": AUTHORS_PPO["n_epochs"]}
+    loop = {
+        **TRAIN_DEFAULTS,
+        "num_policies": 2,
+        "num_linear": 1,
+        "utility_train_steps": 20,
+        "num_envs": 3,
+    }
+    run = DPMORLRun(Config(env_id=ENV, algo="dpmorl", seed=4), ppo, loop)
+    model = run.models[1]
+    assert model.n_epochs == 5 and model.n_envs == 3 and model.n_steps == 32
+    assert [len(envs) for envs in run.envs] == [3, 3]
+    assert model.env.envs[2].unwrapped is run.envs[1][2].unwrapped  # policy 1's own envs
+    assert run.round_steps == 2 * 3 * 32
+    info = run.train_policy(1)
+    assert model.num_timesteps == info["step"] == 96 and run.models[0].num_timesteps == 0
+    assert model.rollout_buffer.buffer_size == 32 and model.rollout_buffer.n_envs == 3
+    run.close()
+    # through train_baseline: a round is n_steps x num_envs x num_policies = 64 steps
+    config = Config(env_id=ENV, algo="dpmorl", steps=100, eval_prefs=2, eval_episodes=1)
+    options = {**TINY, "n_steps": 32, "n_epochs": 1, "num_policies": 1, "num_linear": 0}
+    options["num_envs"] = 2
+    result = train_baseline(config, tmp_path / "r", progress=False, options=options)
+    assert [r["step"] for r in result.rows] == [0, 128]
+    record = json.loads(RunFolder(tmp_path / "r").config_path.read_text())["baseline"]
+    assert record["train"]["num_envs"] == 2 and record["steps_per_round"] == 64
+    assert record["rounds"] == 2
+
+
 def test_utility_reward_telescopes_and_augments(default_utilities):
     from momba.baselines.dpmorl import ReturnNormaliser, UtilityReward
     from momba.baselines.session import seeded_env
@@ -207,6 +243,7 @@ def test_utility_reward_telescopes_and_augments(default_utilities):
         ({"num_policies": -1}, "dpmorl num_policies=-1 is invalid"),
         ({"num_linear": 11}, "dpmorl num_linear=11 is invalid; allowed: an integer in 0 .. "),
         ({"lam": -0.1}, "dpmorl lam=-0.1 is invalid"),
+        ({"num_envs": 0}, "dpmorl num_envs=0 is invalid; allowed: an integer >= 1"),
         ({"learning_rate": lambda p: 3e-4 * p}, "dpmorl learning_rate=.* allowed: a constant"),
     ],
 )

@@ -24,10 +24,13 @@ setting the paper ran with the authors' code); no code of the authors' is used.
    ``augment_state=True`` the observation is extended with ``z(G_t)`` (the DPMORL paper's
    Algorithm 1; off by default, as in the authors' code the Momba paper ran).
 4. **Schedule**: round-robin. One *round* trains every policy for one PPO iteration
-   (``n_steps`` environment steps, then its update); the policies share the step budget
-   equally, as ``num_policies`` independent runs of ``steps / num_policies`` steps would. A run
-   stops at the first round end at or after ``steps`` (``steps`` rounded up to whole rounds:
-   1e7 steps with 10 policies x 2048 are 489 rounds, 10,014,720 steps).
+   (``n_steps`` environment steps on each of its ``num_envs`` envs, then its update); the
+   policies share the step budget equally, as ``num_policies`` independent runs of
+   ``steps / num_policies`` steps would and as the Momba paper counts DPMORL's steps (the
+   authors' code trains each policy for its own ``--total_timesteps``). A run stops at the
+   first round end at or after ``steps`` (``steps`` rounded up to whole rounds: 1e7 steps with
+   10 policies x 2048 are 489 rounds, 10,014,720 steps). :data:`AUTHORS_PPO` is the authors'
+   PPO setting (5 epochs on 20 envs per policy).
 5. **Evaluation** (momba's protocol, as for PGMORL): at step 0, at the first round end at or
    after every multiple of ``eval_every`` and at the end, each current (policy, utility) pair
    runs ``eval_episodes`` episodes with the Gaussian mean (SB3's ``deterministic=True``); each
@@ -40,6 +43,7 @@ setting the paper ran with the authors' code); no code of the authors' is used.
 from __future__ import annotations
 
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -98,7 +102,13 @@ TRAIN_DEFAULTS: dict[str, Any] = {
     "utility_batch_size": 128,
     "utility_alpha": 1.0,
     "utility_lipschitz_max": 20.0,
+    "num_envs": 1,
 }
+
+#: The PPO setting of the DPMORL authors' ``main_policy.py``: ``PPO("MlpPolicy", env,
+#: n_epochs=5)`` on a ``DummyVecEnv`` of ``--num_envs`` (default 20) envs per policy. Pass it
+#: as ``options=AUTHORS_PPO`` (momba's default is SB3's ``n_epochs=10`` on one env).
+AUTHORS_PPO: dict[str, Any] = {"n_epochs": 5, "num_envs": 20}
 
 #: Where every default comes from (recorded in ``config.json``).
 SOURCES: dict[str, str] = {
@@ -114,12 +124,15 @@ SOURCES: dict[str, str] = {
     "utility_batch_size": "momba's choice",
     "utility_alpha": "momba's choice (value and ordering diversity weighted equally)",
     "utility_lipschitz_max": "momba's choice",
+    "num_envs": (
+        "momba's choice (one env per policy); the DPMORL authors' code uses 20 (AUTHORS_PPO)"
+    ),
 }
 
 #: Smallest span ``hi - lo`` the normaliser divides by.
 SPAN_FLOOR = 1e-6
 
-_POSITIVE_INTS = ("n_steps", "batch_size", "n_epochs", "num_policies")
+_POSITIVE_INTS = ("n_steps", "batch_size", "n_epochs", "num_policies", "num_envs")
 
 
 class ReturnNormaliser:
@@ -323,6 +336,10 @@ def check_settings(ppo: dict[str, Any], loop: dict[str, Any]) -> None:
 class DPMORLRun:
     """The utilities, the shared normaliser, and one PPO model per utility, ready to train.
 
+    Policy ``i`` steps ``num_envs`` envs (an SB3 ``DummyVecEnv`` when more than one), seeded
+    ``seed + i + j * num_policies`` for env ``j``; one PPO iteration collects ``n_steps`` steps
+    from each of them.
+
     SB3 seeds Python's, NumPy's and torch's global generators when it creates each model
     (model ``i`` with ``seed + i``) and draws from them while training, so build and train
     runs one after the other, never interleaved, to reproduce them.
@@ -336,6 +353,8 @@ class DPMORLRun:
     def __init__(self, config: Config, ppo: dict[str, Any], loop: dict[str, Any]):
         from stable_baselines3 import PPO
         from stable_baselines3.common.logger import Logger
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import DummyVecEnv
 
         check_settings(ppo, loop)
         self.config, self.ppo, self.loop = config, dict(ppo), dict(loop)
@@ -356,17 +375,22 @@ class DPMORLRun:
             lipschitz_max=loop["utility_lipschitz_max"],
         )
         self.normaliser = ReturnNormaliser(self.d)
-        self.envs: list[UtilityReward] = []
+        n, k = len(self.utilities), int(loop["num_envs"])
+        self.envs: list[list[UtilityReward]] = []  # policy i's envs
         self.models: list[Any] = []
         for i, u in enumerate(self.utilities):
-            env = UtilityReward(
-                seeded_env(config.env_id, config.seed + i),
-                u,
-                self.normaliser,
-                loop["lam"],
-                loop["augment_state"],
-            )
-            self.envs.append(env)
+            envs = [
+                UtilityReward(
+                    seeded_env(config.env_id, config.seed + i + j * n),
+                    u,
+                    self.normaliser,
+                    loop["lam"],
+                    loop["augment_state"],
+                )
+                for j in range(k)
+            ]
+            self.envs.append(envs)
+            env = envs[0] if k == 1 else DummyVecEnv([partial(Monitor, e) for e in envs])
             model = PPO("MlpPolicy", env, **ppo, verbose=0, seed=config.seed + i, device="cpu")
             # SB3's default logger makes an empty tempdir/SB3-<time> folder at each model's
             # first learn(); an output-less logger writes nothing (baseline.log has the record).
@@ -381,28 +405,33 @@ class DPMORLRun:
     @property
     def episodes(self) -> int:
         """Finished training episodes, all policies together."""
-        return int(sum(e.episodes for e in self.envs))
+        return int(sum(e.episodes for envs in self.envs for e in envs))
+
+    @property
+    def iteration_steps(self) -> int:
+        """Environment steps of one PPO iteration of one policy (``n_steps`` per env)."""
+        return int(self.ppo["n_steps"]) * int(self.loop["num_envs"])
 
     @property
     def round_steps(self) -> int:
         """Environment steps of one round (every policy one PPO iteration)."""
-        return int(self.ppo["n_steps"]) * len(self.models)
+        return self.iteration_steps * len(self.models)
 
     def train_policy(self, i: int) -> dict[str, Any]:
-        """One PPO iteration of policy ``i``: ``n_steps`` steps, then its update.
+        """One PPO iteration of policy ``i``: ``n_steps`` steps per env, then its update.
 
         Returns:
             ``{"policy", "step", "episodes", "mean_return"}``: the mean vector return of the
             episodes the iteration finished (``None`` if none).
         """
-        env = self.envs[i]
-        env.finished_returns.clear()
+        for env in self.envs[i]:
+            env.finished_returns.clear()
         self.models[i].learn(
-            total_timesteps=int(self.ppo["n_steps"]),
+            total_timesteps=self.iteration_steps,
             reset_num_timesteps=False,
             progress_bar=False,
         )
-        done = env.finished_returns
+        done = [g for env in self.envs[i] for g in env.finished_returns]
         return {
             "policy": i,
             "step": self.models[i].num_timesteps,
@@ -416,8 +445,9 @@ class DPMORLRun:
 
     def close(self) -> None:
         """Close the training envs."""
-        for env in self.envs:
-            env.close()
+        for envs in self.envs:
+            for env in envs:
+                env.close()
 
 
 def library_record() -> dict[str, Any]:
@@ -445,7 +475,8 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     config = prepare_config(config)
     ppo, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)
     check_settings(ppo, loop)
-    rounds = -(-config.steps // (ppo["n_steps"] * loop["num_policies"]))
+    round_steps = ppo["n_steps"] * loop["num_envs"] * loop["num_policies"]
+    rounds = -(-config.steps // round_steps)
     record = {
         **library_record(),
         "hyperparameters": ppo,
@@ -454,9 +485,10 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
         "overrides": options,
         "schedule": (
             "round-robin: each round trains every policy for one PPO iteration of n_steps "
-            "environment steps; the run stops at the first round end at or after steps"
+            "environment steps on each of its num_envs envs; the run stops at the first round "
+            "end at or after steps"
         ),
-        "steps_per_round": ppo["n_steps"] * loop["num_policies"],
+        "steps_per_round": round_steps,
         "rounds": rounds,
         "normalisation": (
             "z = (G - lo) / max(hi - lo, 1e-6); lo, hi: running per-objective min and max of "

@@ -277,3 +277,112 @@ def test_papers_baseline_sizes_are_means_over_the_seven_tasks():
     assert sizes["dpmorl"] == [12_497, 11_085, 10_119, 10_119, 9_669, 11_085, 57_763]
     means = {k: round(float(np.mean(v))) for k, v in sizes.items()}
     assert means == {"dpmorl": 17_477, "pgmorl": 17_551, "capql-mb": 258_723, "gpi-ls": 259_119}
+
+
+class _BuiltError(Exception):
+    """Raised by the stand-in PGMORL class once it has recorded its kwargs."""
+
+
+@needs_extra
+@pytest.mark.parametrize(
+    ("env_id", "expected"),
+    [
+        (
+            "momba/Hopper-v3",  # scripts/hopper-v3.py
+            {
+                "warmup_iterations": 200,
+                "evolutionary_iterations": 40,
+                "pop_size": 15,
+                "delta_weight": 0.25,
+                "num_performance_buffer": 20,
+                "sparsity_coef": -1e6,
+                "anneal_lr": True,
+                "num_envs": 4,
+                "gamma": 0.995,
+            },
+        ),
+        ("momba/Ant-v4", {"warmup_iterations": 200, "evolutionary_iterations": 40, "pop_size": 6}),
+        ("momba/Swimmer-v4", {"warmup_iterations": 40, "evolutionary_iterations": 10}),
+        ("momba/Humanoid-v4", {"warmup_iterations": 200, "num_envs": 8, "gamma": 0.99}),
+    ],
+)
+def test_pgmorl_original_settings_reach_the_constructor(monkeypatch, env_id, expected):
+    import morl_baselines.multi_policy.pgmorl.pgmorl as library
+
+    from momba.baselines.pgmorl import DEFAULTS, ORIGINAL_STEPS, settings
+
+    built = {}
+
+    class Recording:
+        def __init__(self, **kwargs):
+            built.update(kwargs)
+            raise _BuiltError
+
+    monkeypatch.setattr(library, "PGMORL", Recording)
+    config = Config(env_id=env_id, algo="pgmorl", steps=ORIGINAL_STEPS[env_id])
+    with pytest.raises(_BuiltError):
+        train_baseline(config, None, False, options={"original_settings": True})
+    assert built["env_id"] == env_id and built["seed"] == 0
+    for key, value in expected.items():
+        assert built[key] == value, key
+    # the default run is untouched: morl-baselines' own defaults reach the constructor
+    built.clear()
+    with pytest.raises(_BuiltError):
+        train_baseline(config, None, False)
+    assert {k: built[k] for k in DEFAULTS} == DEFAULTS
+    # an explicit option beside original_settings wins; the evaluation episodes go to the loop
+    ctor, loop = settings(config, {"original_settings": True, "warmup_iterations": 3})
+    assert ctor["warmup_iterations"] == 3 and ctor["anneal_lr"] is True
+    assert loop["policy_eval_episodes"] == (6 if env_id == "momba/Humanoid-v4" else 1)
+
+
+@needs_extra
+def test_pgmorl_original_step_budgets_and_bad_settings():
+    from momba.baselines.pgmorl import ORIGINAL_SETTINGS, ORIGINAL_STEPS, settings
+
+    # --num-env-steps per task x --num-tasks (the Momba paper's 12M to 120M)
+    assert ORIGINAL_STEPS == {
+        "momba/HalfCheetah-v4": 30_000_000,
+        "momba/Walker2d-v4": 30_000_000,
+        "momba/Hopper-v4": 48_000_000,
+        "momba/Ant-v4": 48_000_000,
+        "momba/Hopper-v3": 120_000_000,
+        "momba/Swimmer-v4": 12_000_000,
+        "momba/Humanoid-v4": 120_000_000,
+    }
+    assert set(ORIGINAL_SETTINGS) == set(ORIGINAL_STEPS)
+    config = Config(env_id="mo-hopper-v5", algo="pgmorl")
+    with pytest.raises(ValueError, match="no settings for 'mo-hopper-v5'; allowed: momba/"):
+        settings(config, {"original_settings": True})
+    with pytest.raises(ValueError, match="policy_eval_episodes=0 is invalid; allowed: an int"):
+        settings(config, {"policy_eval_episodes": 0})
+    with pytest.raises(ValueError, match="original_settings='yes' is invalid; allowed: true"):
+        settings(config, {"original_settings": "yes"})
+
+
+@needs_extra
+def test_pgmorl_policy_eval_episodes_sets_the_librarys_evaluation():
+    import gymnasium as gym
+    from morl_baselines.multi_policy.pgmorl.pgmorl import PGMORL
+
+    from momba.baselines.pgmorl import _set_policy_eval_episodes
+
+    class CountResets(gym.Wrapper):
+        resets = 0
+
+        def reset(self, **kwargs):
+            CountResets.resets += 1
+            return self.env.reset(**kwargs)
+
+    agent = PGMORL(env_id=ENV, origin=np.zeros(2), pop_size=2, num_envs=1, log=False, seed=0)
+    eval_env = CountResets(gym.make(ENV))
+    evaluations = [np.zeros(2), np.zeros(2)]
+    ref = np.zeros(2)
+    agent._PGMORL__eval_all_agents(eval_env, evaluations, ref, add_to_prediction=False)
+    assert CountResets.resets == 2 * 5  # the library's 5 episodes per policy
+    _set_policy_eval_episodes(agent, 3)
+    CountResets.resets = 0
+    agent._PGMORL__eval_all_agents(eval_env, evaluations, ref, add_to_prediction=False)
+    assert CountResets.resets == 2 * 3
+    agent.env.close()
+    eval_env.close()

@@ -23,6 +23,7 @@ unnormalised observations to policies trained on normalised ones).
 
 from __future__ import annotations
 
+import functools
 import warnings
 from pathlib import Path
 from typing import Any
@@ -77,8 +78,72 @@ DEFAULTS: dict[str, Any] = {
 
 #: ``origin``: PGMORL's performance-buffer origin and the reference point of its
 #: hypervolume-based task selection (``None``: ``0_d``, SPEC §4's HV reference point; the
-#: library's benchmark script passes its ``--ref-point`` for both).
-TRAIN_DEFAULTS: dict[str, Any] = {"origin": None}
+#: library's benchmark script passes its ``--ref-point`` for both). ``original_settings``:
+#: start from the task's :data:`ORIGINAL_SETTINGS` instead of the library's defaults (options
+#: given beside it still win). ``policy_eval_episodes``: episodes per policy in PGMORL's own
+#: population evaluation (``MOAgent.policy_eval``'s default, 5, which ``PGMORL`` does not
+#: expose).
+TRAIN_DEFAULTS: dict[str, Any] = {
+    "origin": None,
+    "original_settings": False,
+    "policy_eval_episodes": 5,
+}
+
+#: The original PGMORL code's per-task settings (mit-gfx/PGMORL, ``scripts/<task>.py``, the
+#: ``--pgmorl`` command; ``morl/run.py`` adds ``--use-linear-lr-decay`` for every task), in
+#: morl-baselines' names: ``--warm-up-iterations`` → ``warmup_iterations``,
+#: ``--rl-update-num`` → ``evolutionary_iterations``, ``--num-tasks`` → ``pop_size``,
+#: ``--delta-weight`` → ``delta_weight``, ``--pbuffer-num`` → ``num_performance_buffer``,
+#: ``--sparsity`` α → ``sparsity_coef = −α`` (the original maximises ``hv − α·sparsity``,
+#: morl-baselines ``hv + sparsity_coef·sparsity``), ``--num-processes`` → ``num_envs``,
+#: ``--eval-num`` → ``policy_eval_episodes``, ``--use-linear-lr-decay`` → ``anneal_lr``. The
+#: scripts' other arguments (``--num-tasks 6``, ``--num-processes 4``, ``--pbuffer-size 2``,
+#: ``--num-weight-candidates 7``, the weight range, ``--gamma 0.995``, 2048 steps, 10 epochs,
+#: 32 minibatches) equal morl-baselines' defaults (:data:`DEFAULTS`). Step budgets:
+#: :data:`ORIGINAL_STEPS`.
+ORIGINAL_SETTINGS: dict[str, dict[str, Any]] = {
+    # scripts/halfcheetah-v2.py, scripts/walker2d-v2.py
+    "momba/HalfCheetah-v4": {"warmup_iterations": 80, "evolutionary_iterations": 20},
+    "momba/Walker2d-v4": {"warmup_iterations": 80, "evolutionary_iterations": 20},
+    # scripts/hopper-v2.py, scripts/ant-v2.py
+    "momba/Hopper-v4": {"warmup_iterations": 200, "evolutionary_iterations": 40},
+    "momba/Ant-v4": {"warmup_iterations": 200, "evolutionary_iterations": 40},
+    # scripts/hopper-v3.py (3 objectives)
+    "momba/Hopper-v3": {
+        "warmup_iterations": 200,
+        "evolutionary_iterations": 40,
+        "pop_size": 15,
+        "delta_weight": 0.25,
+        "num_performance_buffer": 20,
+        "sparsity_coef": -1e6,
+    },
+    # scripts/swimmer-v2.py
+    "momba/Swimmer-v4": {"warmup_iterations": 40, "evolutionary_iterations": 10},
+    # scripts/humanoid-v2.py
+    "momba/Humanoid-v4": {
+        "warmup_iterations": 200,
+        "evolutionary_iterations": 40,
+        "num_envs": 8,
+        "gamma": 0.99,
+        "policy_eval_episodes": 6,
+    },
+}
+for _task in ORIGINAL_SETTINGS.values():
+    _task["anneal_lr"] = True  # morl/run.py: --use-linear-lr-decay
+    _task.setdefault("policy_eval_episodes", 1)  # --eval-num 1
+
+#: The original scripts' step budgets, in morl-baselines' count (the steps of all policies
+#: together): ``--num-env-steps`` per task times ``--num-tasks`` (the original trains each of
+#: its tasks for ``--num-env-steps``). Pass it as ``--steps``.
+ORIGINAL_STEPS: dict[str, int] = {
+    "momba/HalfCheetah-v4": 5_000_000 * 6,
+    "momba/Walker2d-v4": 5_000_000 * 6,
+    "momba/Hopper-v4": 8_000_000 * 6,
+    "momba/Ant-v4": 8_000_000 * 6,
+    "momba/Hopper-v3": 8_000_000 * 15,
+    "momba/Swimmer-v4": 2_000_000 * 6,
+    "momba/Humanoid-v4": 20_000_000 * 6,
+}
 
 #: Observation clip of PGMORL's training envs (``make_env`` of ``mo_ppo``).
 OBS_CLIP = 10.0
@@ -142,6 +207,62 @@ def _episodes(vector_env: Any) -> int | None:
     return None if any(c is None for c in counts) else int(sum(counts))
 
 
+def settings(config: Config, options: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The ``PGMORL`` constructor kwargs and momba's train-loop settings for a run.
+
+    Args:
+        config: the run (its ``env_id`` picks the :data:`ORIGINAL_SETTINGS` entry).
+        options: the user's options; with ``original_settings=True`` they apply on top of the
+            task's original settings, which apply on top of :data:`DEFAULTS`.
+
+    Returns:
+        ``(constructor kwargs, train settings)``.
+
+    Raises:
+        ValueError: one line, for an unknown option, or ``original_settings`` on an env the
+            original code has no settings for.
+    """
+    ctor, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)
+    if loop["original_settings"] is not True and loop["original_settings"] is not False:
+        raise ValueError(
+            f"pgmorl original_settings={loop['original_settings']!r} is invalid; "
+            "allowed: true or false"
+        )
+    if loop["original_settings"]:
+        if config.env_id not in ORIGINAL_SETTINGS:
+            raise ValueError(
+                f"pgmorl original_settings=True has no settings for {config.env_id!r}; "
+                f"allowed: {', '.join(ORIGINAL_SETTINGS)}"
+            )
+        base = ORIGINAL_SETTINGS[config.env_id]
+        ctor, loop = split_options(config.algo, {**base, **options}, DEFAULTS, TRAIN_DEFAULTS)
+    episodes = loop["policy_eval_episodes"]
+    if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or episodes < 1:
+        raise ValueError(
+            f"pgmorl policy_eval_episodes={episodes!r} is invalid; allowed: an integer >= 1"
+        )
+    return ctor, loop
+
+
+def _set_policy_eval_episodes(agent: Any, episodes: int) -> None:
+    """Make PGMORL's own population evaluation run ``episodes`` episodes per policy.
+
+    ``PGMORL.__eval_all_agents`` calls each policy's ``policy_eval`` with its default of 5
+    episodes; the policies are replaced by copies at every task selection, so each call
+    first binds ``num_episodes`` on the current ones.
+    """
+    eval_all = agent._PGMORL__eval_all_agents
+
+    def eval_all_agents(*args: Any, **kwargs: Any) -> Any:
+        for policy in agent.agents:
+            policy.policy_eval = functools.partial(
+                type(policy).policy_eval, policy, num_episodes=episodes
+            )
+        return eval_all(*args, **kwargs)
+
+    agent._PGMORL__eval_all_agents = eval_all_agents
+
+
 def train(config: Config, out: str | Path | None, *, progress: bool, options: dict[str, Any]):
     """Train and evaluate PGMORL; see :func:`momba.baselines.train_baseline`."""
     from morl_baselines.multi_policy.pgmorl.pgmorl import PGMORL
@@ -149,7 +270,7 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     from momba.training.result import TrainResult
 
     config = prepare_config(config)
-    ctor, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)
+    ctor, loop = settings(config, options)
     probe = seeded_env(config.env_id, config.seed)
     d = int(probe.unwrapped.reward_space.shape[0])
     probe.close()
@@ -166,7 +287,12 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     record = {
         **library_info(PGMORL),
         "hyperparameters": ctor,
-        "train": {"origin": origin.tolist(), "ref_point": origin.tolist()},
+        "train": {
+            "origin": origin.tolist(),
+            "ref_point": origin.tolist(),
+            "original_settings": loop["original_settings"],
+            "policy_eval_episodes": loop["policy_eval_episodes"],
+        },
         "overrides": options,
         "steps_per_iteration_all_policies": iteration_steps,
         "evaluation": (
@@ -179,6 +305,8 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
         with warnings.catch_warnings():  # gymnasium calls momba/Hopper-v3 "out of date"
             warnings.filterwarnings("ignore", message=".*is out of date.*")
             agent = PGMORL(env_id=config.env_id, origin=origin, **ctor, log=False, seed=config.seed)
+        if loop["policy_eval_episodes"] != TRAIN_DEFAULTS["policy_eval_episodes"]:
+            _set_policy_eval_episodes(agent, loop["policy_eval_episodes"])
         wrappers = _normalisers(agent.env)
         eval_env = _LiveNormalised(seeded_env(config.env_id, config.seed + 1), wrappers)
         recorder = Recorder(config, folder, agent.reward_dim, agent.gamma, progress)

@@ -58,3 +58,19 @@ def trained_run(tmp_path_factory):
     )
     momba.train(config, out, progress=False)
     return out
+
+
+def assert_training_seconds(rows) -> None:
+    """``train_s`` of a single-seed run's rows: increasing, and ``wall_s`` less every ``eval_s``.
+
+    ``rows`` are :meth:`momba.training.run_folder.RunFolder.read_metrics` rows of one run
+    (every session of it); the three columns are rounded to the millisecond.
+    """
+    import numpy as np
+
+    train = np.array([r["train_s"] for r in rows])
+    wall = np.array([r["wall_s"] for r in rows])
+    evaluated = np.cumsum([r["eval_s"] for r in rows])
+    assert np.all(np.diff(train) > 0), train
+    assert np.all(train <= wall) and train[0] >= 0, (train, wall)
+    np.testing.assert_allclose(wall - train, evaluated, atol=2e-3 * len(rows))

@@ -13,6 +13,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import assert_training_seconds
 
 from momba.baselines import BASELINE_ALGOS, require_extra, resume_baseline, train_baseline
 from momba.config import Config, from_dict
@@ -180,6 +181,7 @@ def _check_run(result, out, algo: str, steps: list[int]) -> None:
     rows = folder.read_metrics()
     assert [int(r["step"]) for r in rows] == steps
     assert list(rows[0]) == list(METRIC_COLUMNS)
+    assert_training_seconds(rows)  # the baseline's own evaluations are not training time
     for row in rows:
         assert np.isfinite(row["hv"]) and row["hv"] >= 0 and np.isfinite(row["eum"])
         assert all(np.isnan(row[k]) for k in ("critic_loss", "actor_loss", "alpha"))

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_training_seconds
 
 from momba.agent import ReplayBuffer
 from momba.training.checkpoint import (
@@ -28,6 +29,7 @@ from momba.training.checkpoint import (
     read_checkpoint_meta,
     write_checkpoint,
 )
+from momba.training.run_folder import TIMING_COLUMNS, RunFolder
 
 OBS, ACT, REW = 11, 3, 2
 
@@ -250,7 +252,7 @@ def test_a_format1_checkpoint_is_read_and_migrated_by_the_next_write(tmp_path):
 
 
 # --------------------------------------------------------------------------- training
-TIMING = {"sps", "wall_s", "eval_s"}
+TIMING = set(TIMING_COLUMNS)
 HOPPER = {"obs": 11, "act": 3, "rew": 2}
 
 
@@ -321,6 +323,7 @@ def test_crashes_inside_checkpoint_writes_resume_bit_identical(tiny, tmp_path, r
     got = resume(out, progress=False)
     assert_same_run(got, out, *reference)
     assert assert_one_copy(out)["size"] == 150
+    assert_training_seconds(RunFolder(out).read_metrics())  # one clock over the four sessions
 
 
 def test_a_format1_run_folder_is_migrated_on_resume(tiny, tmp_path, reference):

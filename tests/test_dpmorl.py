@@ -11,6 +11,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import assert_training_seconds
 
 from momba.config import Config, from_dict
 from momba.training.run_folder import METRIC_COLUMNS, RunFolder
@@ -254,6 +255,7 @@ def test_dpmorl_trains_and_writes_a_front_the_report_reads(tmp_path, monkeypatch
     rows = folder.read_metrics()
     assert [int(r["step"]) for r in rows] == [0, 1024, 2048]
     assert list(rows[0]) == list(METRIC_COLUMNS)
+    assert_training_seconds(rows)
     for row in rows:
         assert np.isfinite(row["hv"]) and row["hv"] >= 0 and np.isfinite(row["eum"])
     front = folder.read_front()

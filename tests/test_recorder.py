@@ -7,7 +7,7 @@ import pytest
 
 from momba.evaluation import FrontEvaluation, equally_spaced_preferences, front_metrics
 from momba.training.recorder import Clock, EvaluationRecorder
-from momba.training.run_folder import METRIC_COLUMNS, RunFolder
+from momba.training.run_folder import METRIC_COLUMNS, TRAIN_COLUMNS, RunFolder
 
 RETURNS = np.array([[1.0, 2.0], [2.0, 1.0]])
 
@@ -34,6 +34,27 @@ def test_clock_splits_training_evaluation_and_writing():
             assert train_s < 0.1 and wall_s < 100.0 + timed.seconds + 0.1
 
 
+def test_clock_train_s_goes_on_from_the_sessions_before():
+    clock = Clock(wall_s=100.0, train_s=60.0)  # a resumed run: 40 s of it were evaluations
+    time.sleep(0.2)
+    with clock.evaluation() as timed:
+        time.sleep(0.1)
+    assert 60.2 <= clock.train_s() < 60.2 + 0.15
+    assert clock.wall_s() - clock.train_s() == pytest.approx(40.0 + timed.seconds, abs=1e-3)
+
+
+def test_recorder_rows_carry_training_seconds(tmp_path):
+    recorder = EvaluationRecorder(None, Clock(), env_id="momba/Hopper-v4", label="x")
+    first = recorder.record(0, lambda: front(0.1), episodes=0)
+    time.sleep(0.2)  # training
+    second = recorder.record(40, lambda: front(0.1), episodes=2)
+    assert first["train_s"] < 0.05 and 0.2 <= second["train_s"] < 0.35
+    assert second["wall_s"] - second["train_s"] == pytest.approx(
+        first["eval_s"] + second["eval_s"], abs=2e-3
+    )
+    assert second["sps"] == pytest.approx(40 / (second["train_s"] - first["train_s"]), rel=0.02)
+
+
 def test_recorder_writes_row_front_csv_and_plot(tmp_path):
     folder = RunFolder(tmp_path / "run")
     rows = [{"step": 0, "hv": 1.0, "eum": 1.0}]  # a resumed run's rows: appended in place
@@ -42,7 +63,7 @@ def test_recorder_writes_row_front_csv_and_plot(tmp_path):
     )
     row = recorder.record(50, lambda: front(0.05), episodes=4, train={"alpha": 0.5})
     assert recorder.rows is rows and rows[-1] is row and recorder.last_step() == 50
-    assert list(row) == [*METRIC_COLUMNS[:9], "alpha"]  # metrics.csv's order
+    assert list(row) == [*METRIC_COLUMNS[: -len(TRAIN_COLUMNS)], "alpha"]  # metrics.csv's order
     assert row["step"] == 50 and row["hv"] == 3.0 and row["episodes"] == 4 and row["alpha"] == 0.5
     assert row["sps"] > 0 and row["eval_s"] >= 0.05 and row["wall_s"] >= row["eval_s"]
     assert [r["step"] for r in folder.read_metrics()] == [0, 50]

@@ -12,7 +12,7 @@ import scipy.stats
 from momba.config import Config, preset
 from momba.evaluation.preferences import equally_spaced_preferences
 from momba.report import add_parser, run, stats, write_report
-from momba.report.collect import collect
+from momba.report.collect import collect, read_run
 from momba.report.page import build_tables
 from momba.report.tables import analyse
 from momba.training.run_folder import RunFolder
@@ -125,6 +125,23 @@ def _make_run(root, env_id, label, seed, final_hv, *, config=None, last=1000, po
         folder.write_front(step, _front(points, seed))
     folder.write_metrics(rows)
     return folder
+
+
+def test_a_folder_without_train_s_is_read_with_it_missing(tmp_path):
+    new = _make_run(tmp_path, ENV_A, "momba", 0, 1.0, last=500)
+    rows = new.read_metrics()
+    new.write_metrics([{**r, "train_s": 12.5 * r["step"] / 500 + 0.5} for r in rows])
+    old = _make_run(tmp_path, ENV_A, "momba", 1, 1.0)
+    kept = _csv(old.metrics_path)  # drop the column, as in a folder written before it existed
+    with open(old.metrics_path, "w", newline="") as f:
+        writer = csv.DictWriter(f, [k for k in kept[0] if k != "train_s"], extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(kept)
+    assert "train_s" not in old.read_metrics()[0]
+    np.testing.assert_array_equal(read_run(new.path).train_s, [0.5, 13.0])
+    run = read_run(old.path)
+    assert run.finished and run.hv == pytest.approx([0.1, 0.55, 1.0])
+    assert run.train_s.shape == (3,) and np.isnan(run.train_s).all()
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,9 @@ from momba.cli import main, parse_seeds
 from momba.config import parse_seeds as config_seeds
 from momba.training.checkpoint import load_checkpoint
 from momba.training.loop import Trainer, resume_seeds, seed_folders, train, train_seeds
-from momba.training.run_folder import RunFolder
+from momba.training.run_folder import TIMING_COLUMNS, RunFolder
 
-TIMING = {"sps", "wall_s", "eval_s"}
+TIMING = set(TIMING_COLUMNS)
 #: Relative tolerance of a seed trained beside others vs alone. XLA's CPU kernels for a
 #: batched matmul (seed axis 2) and a plain one (one seed) sum float32 products in different
 #: orders: one update differs from
@@ -81,6 +81,13 @@ def test_interrupted_seeds_resume_from_their_own_checkpoints(tiny, tmp_path, two
     for got, want in zip(resumed, reference, strict=True):
         assert comparable(got.rows) == comparable(want.rows)
         np.testing.assert_array_equal(got.front.episode_returns, want.front.episode_returns)
+    # one joint clock: both seeds' evaluations are off its training time, over both sessions
+    rows = [RunFolder(out).read_metrics() for out in outs]
+    for own in rows:
+        assert np.all(np.diff([r["train_s"] for r in own]) > 0)
+    last = rows[1][-1]  # seed 4 is evaluated last at step 400
+    evaluated = sum(r["eval_s"] for own in rows for r in own)
+    assert last["wall_s"] - last["train_s"] == pytest.approx(evaluated, abs=0.02)
 
 
 def test_seeds_must_share_the_config(tiny):

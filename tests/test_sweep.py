@@ -28,7 +28,7 @@ from momba.config import CRITIC_SIZE_GRID
 from momba.experiments import add_parser, expand, load_sweep, run_sweep
 from momba.experiments.sweep import lock_path, trial_locked, trial_state
 from momba.training.checkpoint import read_checkpoint_meta
-from momba.training.run_folder import RunFolder
+from momba.training.run_folder import TIMING_COLUMNS, RunFolder
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
@@ -66,7 +66,7 @@ TINY = {
     "seeds_per_trial": 1,
 }
 #: metrics.csv columns that measure time and so differ between two identical runs.
-TIMING = ("sps", "wall_s", "eval_s")
+TIMING = TIMING_COLUMNS
 
 
 def write_yaml(path: Path, data: dict) -> Path:

@@ -1,15 +1,18 @@
 import json
+import shutil
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from conftest import assert_training_seconds
 
+from momba.training.checkpoint import load_checkpoint, read_checkpoint_meta, save_checkpoint
 from momba.training.hooks import Hook
 from momba.training.loop import resume, train
-from momba.training.run_folder import METRIC_COLUMNS, RunFolder
+from momba.training.run_folder import METRIC_COLUMNS, TIMING_COLUMNS, RunFolder
 
-TIMING = {"sps", "wall_s", "eval_s"}
+TIMING = set(TIMING_COLUMNS)
 
 
 def comparable(rows):
@@ -71,6 +74,34 @@ def test_resume_after_interrupt_is_identical(tiny, tmp_path):
         if key != "meta":
             np.testing.assert_array_equal(ref_ckpt[key], new_ckpt[key], err_msg=key)
     assert [r["step"] for r in RunFolder(out).read_metrics()] == [0, 200, 400]
+
+
+def test_train_s_is_training_time_and_goes_on_across_resumes(tiny, tmp_path):
+    out, old = tmp_path / "run", tmp_path / "old"
+    with pytest.raises(KeyboardInterrupt):  # after the step-200 row and a later checkpoint
+        train(tiny(), out, progress=False, hooks=[InterruptAt(333)])
+    first = RunFolder(out).read_metrics()
+    assert_training_seconds(first)
+    checkpoint = read_checkpoint_meta(RunFolder(out).checkpoint_path)
+    assert 200 < checkpoint["step"] < 333 and checkpoint["train_s"] > first[-1]["train_s"]
+    # the same folder as a run written before the column existed: no train_s anywhere
+    shutil.copytree(out, old)
+    arrays, meta = load_checkpoint(RunFolder(old).checkpoint_path)
+    del meta["train_s"]
+    meta["rows"] = [{k: v for k, v in r.items() if k != "train_s"} for r in meta["rows"]]
+    save_checkpoint(RunFolder(old).checkpoint_path, arrays, meta)
+
+    resume(out, progress=False)
+    rows = RunFolder(out).read_metrics()
+    assert [r["step"] for r in rows] == [0, 200, 400]
+    assert_training_seconds(rows)  # wall_s less every eval_s, over both sessions
+    assert rows[-1]["train_s"] > checkpoint["train_s"]  # the clock went on from the checkpoint
+
+    resume(old, progress=False)
+    rows = RunFolder(old).read_metrics()
+    assert np.isnan(rows[0]["train_s"]) and np.isnan(rows[1]["train_s"])  # not made up
+    evaluated = sum(r["eval_s"] for r in rows)
+    assert rows[-1]["train_s"] == pytest.approx(rows[-1]["wall_s"] - evaluated, abs=6e-3)
 
 
 def run_cli(*args, cwd=None):

@@ -37,6 +37,9 @@ class Run:
         steps: ``(m,)`` environment steps of the evaluations (rows of ``metrics.csv``).
         hv: ``(m,)`` hypervolume at each evaluation (objective units to the power d).
         eum: ``(m,)`` expected utility at each evaluation (objective units).
+        train_s: ``(m,)`` training seconds before each evaluation, evaluations excluded and
+            summed over the sessions of a resumed run (``metrics.csv``'s ``train_s``); NaN
+            where the folder lacks it (written before the column existed).
         config: the stored config dict.
         state: the run folder's state, ``started`` or ``finished``
             (:meth:`momba.training.run_folder.RunFolder.state`).
@@ -51,6 +54,7 @@ class Run:
     steps: np.ndarray
     hv: np.ndarray
     eum: np.ndarray
+    train_s: np.ndarray
     config: dict[str, Any]
     state: RunStateName = "started"
 
@@ -185,6 +189,7 @@ def read_run(path: str | Path) -> Run:
         steps=column("step").astype(np.int64),
         hv=column("hv"),
         eum=column("eum"),
+        train_s=column("train_s"),
         config=config,
         state=folder.state(int(config.get("steps", 0))).state,
     )

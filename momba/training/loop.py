@@ -109,6 +109,19 @@ class _Seed:
     episode_over: bool = True
 
 
+def _restored_train_s(meta: dict[str, Any]) -> float:
+    """``train_s`` (seconds) of a checkpoint's ``meta`` record: the clock goes on from it.
+
+    A checkpoint written before ``train_s`` existed lacks it; it is then ``wall_s`` less the
+    ``eval_s`` of the checkpoint's rows: exact for a single-seed run, an over-estimate by the
+    other seeds' evaluations for a seed of a multi-seed run (their joint clock).
+    """
+    if "train_s" in meta:
+        return float(meta["train_s"])
+    evaluated = sum(float(r.get("eval_s") or 0.0) for r in meta.get("rows", []))
+    return max(0.0, float(meta["wall_s"]) - evaluated)
+
+
 def _same_run_but_seed(configs: list[Config]) -> None:
     """Seeds trained together must share every other field (they share one agent)."""
     first = {**configs[0].to_dict(), "seed": None}
@@ -195,6 +208,7 @@ class Trainer:
         self.eval_prefs = equally_spaced_preferences(self.agent.reward_dim, c.eval_prefs)
         self.eval_env = None
         self.wall_s = 0.0  # wall-clock seconds of all sessions of this (joint) run
+        self.train_s = 0.0  # the training seconds of wall_s (evaluations excluded)
         self.clock = Clock()  # this session's (run() starts it anew)
         self.recorders: list[EvaluationRecorder] = []
         guard = DivergenceGuard()
@@ -239,6 +253,7 @@ class Trainer:
             "step": s.step,
             "episodes": s.episodes,
             "wall_s": self._wall(),
+            "train_s": self.clock.train_s(),
             "rows": s.rows,
             "last_train": s.last_train,
             "saturation_warned": s.saturation_warned,
@@ -277,6 +292,7 @@ class Trainer:
         s.rows, s.last_train = list(meta["rows"]), dict(meta["last_train"])
         s.saturation_warned = bool(meta.get("saturation_warned", False))
         self.wall_s = max(self.wall_s, float(meta["wall_s"]))  # the joint clock
+        self.train_s = max(self.train_s, _restored_train_s(meta))
         s.folder.write_metrics(s.rows)  # drop rows written after the checkpoint
 
     def _wall(self) -> float:
@@ -386,7 +402,7 @@ class Trainer:
         then the hooks run (checkpoints, divergence guard, diagnostics, progress, evaluation).
         """
         c, n = self.config, self.num_seeds
-        self.clock = Clock(self.wall_s)  # after any restore: the run's clock goes on
+        self.clock = Clock(self.wall_s, self.train_s)  # after any restore: the clock goes on
         self.recorders = [
             EvaluationRecorder(
                 s.folder,
@@ -417,7 +433,7 @@ class Trainer:
                     self._call("on_step", tick)
                 self._call("on_end")
         finally:
-            self.wall_s = self._wall()
+            self.wall_s, self.train_s = self._wall(), self.clock.train_s()
             if self.eval_env is not None:
                 self.eval_env.close()
                 self.eval_env = None

@@ -6,14 +6,20 @@ timing columns come from a :class:`Clock`, which says what the seconds mean:
 
 * ``wall_s``: seconds since the run started, evaluations included, summed over the sessions
   of a resumed run;
-* ``sps``: environment steps per second of *training* since the previous evaluation (the
-  seconds spent evaluating are left out; ``0.0`` when no step or no time passed);
+* ``train_s``: the seconds of ``wall_s`` spent training, i.e. ``wall_s`` less the seconds of
+  every evaluation, summed over the sessions of a resumed run (what comparisons at equal
+  training time use);
+* ``sps``: environment steps per second of *training* since the previous evaluation: the steps
+  over the growth of ``train_s`` (``0.0`` when no step or no time passed);
 * ``eval_s``: the seconds this evaluation's episodes took.
 
 Momba's trainer keeps one clock for all its seeds (a joint clock: one seed's evaluation is not
-training time for any seed) and writes its run folder on the training clock; the baselines
-leave writing the folder off the clock altogether (``count_writing=False``), as they always
-have.
+training time for any seed) and writes its run folder and its checkpoints on the training
+clock: both are part of what its training costs (a checkpoint every 10,000 steps took about
+1.6 s on the 2-core CPU of docs/results.md, against some 900 s for those steps), and so is the
+compile of its jitted functions. The baselines, which keep no checkpoint, leave writing the
+folder off the clock altogether (``count_writing=False``), as they always have; their clock
+starts once their networks are built.
 """
 
 from __future__ import annotations
@@ -42,12 +48,14 @@ class Clock:
 
     Args:
         wall_s: ``wall_s`` of the sessions before this one (a resumed run's checkpoint).
+        train_s: ``train_s`` of the sessions before this one (a resumed run's checkpoint).
         count_writing: whether the seconds inside :meth:`writing` count (as training and
             wall time). ``False`` stops the clock while the run folder is written.
     """
 
-    def __init__(self, wall_s: float = 0.0, *, count_writing: bool = True):
+    def __init__(self, wall_s: float = 0.0, train_s: float = 0.0, *, count_writing: bool = True):
         self.before_s = float(wall_s)
+        self.before_train_s = float(train_s)
         self.count_writing = count_writing
         self._start = time.perf_counter()
         self._eval_s = 0.0  # this session's evaluations
@@ -61,8 +69,8 @@ class Clock:
         return self.before_s + self._elapsed()
 
     def train_s(self) -> float:
-        """Seconds of this session spent training (outside evaluations)."""
-        return self._elapsed() - self._eval_s
+        """Seconds of the run so far spent training (outside evaluations), all sessions."""
+        return self.before_train_s + self._elapsed() - self._eval_s
 
     @contextlib.contextmanager
     def evaluation(self) -> Iterator[Timed]:
@@ -141,7 +149,7 @@ class EvaluationRecorder:
 
         Returns:
             The metrics row (``step``, the front metrics, ``episodes``, ``sps``, ``wall_s``,
-            ``eval_s``, then ``train``).
+            ``train_s``, ``eval_s``, then ``train``).
         """
         step = int(step)
         with self.clock.evaluation() as timed:
@@ -160,6 +168,7 @@ class EvaluationRecorder:
             "episodes": episodes,
             "sps": round(sps, 3),
             "wall_s": round(self.clock.wall_s(), 3),
+            "train_s": round(train_s, 3),
             "eval_s": round(timed.seconds, 3),
             **(train or {}),
         }

@@ -4,7 +4,8 @@ Layout (format version :data:`FORMAT_VERSION`)::
 
     RUN/
       config.json          {"momba_format": 1, "momba_version": ..., "config": {...}}
-      metrics.csv          one row per evaluation (see :data:`METRIC_COLUMNS`)
+      metrics.csv          one row per evaluation (see :data:`METRIC_COLUMNS`; ``train_s``:
+                           cumulative training seconds, evaluations excluded)
       fronts/step_000005000.npz   raw result of each evaluation (FrontEvaluation arrays)
       front.png            the latest front
       checkpoint.npz       the latest checkpoint (agent and loop state; the commit point)
@@ -59,13 +60,18 @@ TRAIN_COLUMNS = (
 )
 #: Columns of ``metrics.csv``, in order. Losses are those of the last update before
 #: the evaluation (empty before learning starts). ``sps``: environment steps per second
-#: of training since the previous evaluation (evaluation time excluded). The last four
+#: of training since the previous evaluation (evaluation time excluded). ``wall_s``: seconds
+#: since the run started, all sessions of a resumed run, evaluations included; ``train_s``:
+#: the training seconds of ``wall_s``, every evaluation's seconds excluded (cumulative across
+#: resumes; folders written before it existed lack the column: readers treat it as missing);
+#: ``eval_s``: this evaluation's seconds (:mod:`momba.training.recorder`). The last four
 #: describe that update's critic target (:meth:`momba.agent.Agent.critic_target`):
 #: ``target_mass_vmin``/``target_mass_vmax`` the batch-mean projected target mass on the
 #: lowest/highest atom (MSE critics: the fraction of targets below ``v_min``/above
 #: ``v_max``; vector critics: averaged over objectives), ``soft_term`` the mean entropy
 #: bonus ``−α log π(a'|s', ω)`` and ``reward_term`` the mean ``ρ = ωᵀ r̃``, both in
-#: scaled-return units. Baselines leave the training columns empty.
+#: scaled-return units. Baselines leave the training columns (:data:`TRAIN_COLUMNS`) empty
+#: and fill the others, ``train_s`` included.
 METRIC_COLUMNS = (
     "step",
     "hv",
@@ -75,9 +81,13 @@ METRIC_COLUMNS = (
     "episodes",
     "sps",
     "wall_s",
+    "train_s",
     "eval_s",
     *TRAIN_COLUMNS,
 )
+#: The columns of :data:`METRIC_COLUMNS` that measure time: they differ between two runs of one
+#: seed and config, every other column is equal (determinism on CPU).
+TIMING_COLUMNS = ("sps", "wall_s", "train_s", "eval_s")
 
 
 class RunFolderError(ValueError):

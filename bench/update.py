@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from momba.agent import Agent, Batch, compiled
+from momba.agent import Agent, Batch, compiled, compiled_seeds, stack_states
 from momba.config import AgentConfig
 
 DIMS = {"momba/Hopper-v4": (11, 3, 2), "momba/HalfCheetah-v4": (17, 6, 2)}
@@ -66,12 +66,13 @@ def matmul_peak(repeats: int = 20) -> float:
     return 16 * 2 * 256 * 1024 * 1024 / best / 1e9
 
 
-def time_update(agent: Agent, repeats: int) -> float:
-    """Median ms per update of the jitted train step."""
-    c = agent.config
-    rng = np.random.default_rng(0)
-    shape = (c.utd, c.batch_size)
-    batch = Batch(
+def random_batch(agent: Agent, shape: tuple[int, ...], seed: int = 0) -> Batch:
+    """A replay batch of random transitions, every field of leading shape ``shape``.
+
+    ``shape`` is ``(utd, batch_size)`` for one seed, ``(N, utd, batch_size)`` for ``N``.
+    """
+    rng = np.random.default_rng(seed)
+    return Batch(
         rng.normal(size=(*shape, agent.obs_dim)).astype(np.float32),
         rng.uniform(-1, 1, size=(*shape, agent.action_dim)).astype(np.float32),
         rng.normal(size=(*shape, agent.reward_dim)).astype(np.float32),
@@ -79,9 +80,37 @@ def time_update(agent: Agent, repeats: int) -> float:
         (rng.uniform(size=shape) < 0.05).astype(np.float32),
         rng.dirichlet(np.ones(agent.reward_dim), size=shape).astype(np.float32),
     )
-    step = compiled(agent)["train_step"]
-    state = agent.init(0)
-    state = agent.observe_reward(state, jnp.ones(agent.reward_dim), jnp.asarray(False))
+
+
+def time_update(agent: Agent, repeats: int, seeds: int | None = None) -> float:
+    """Median ms per update of the jitted train step.
+
+    Args:
+        agent: the agent (its ``utd`` updates run in one call; the result is per update).
+        repeats: timed calls, after 3 warm-up calls (the compile among them).
+        seeds: ``None`` times the single-seed step (:func:`momba.agent.compiled`); ``N`` the
+            training loop's step of ``N`` seeds ``vmap``-ed together
+            (:func:`momba.agent.compiled_seeds`), the ms then being those of all ``N`` seeds'
+            update together.
+    """
+    c = agent.config
+
+    def start(k: int):
+        state = agent.init(k)
+        return agent.observe_reward(state, jnp.ones(agent.reward_dim), jnp.asarray(False))
+
+    if seeds is None:
+        batch = random_batch(agent, (c.utd, c.batch_size))
+        step = compiled(agent)["train_step"]
+        state = start(0)
+    else:
+        batch = random_batch(agent, (seeds, c.utd, c.batch_size))
+        train_step = compiled_seeds(agent)["train_step"]
+
+        def step(state, batch):
+            return train_step(state, batch, None)
+
+        state = stack_states([start(k) for k in range(seeds)])
     for _ in range(3):
         state, m = step(state, batch)
     jax.block_until_ready(state)

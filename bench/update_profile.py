@@ -21,25 +21,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from update import forward_macs, matmul_peak
+from update import forward_macs, matmul_peak, random_batch
 
-from momba.agent import Agent, Batch
+from momba.agent import Agent
 from momba.config import AgentConfig, NetworkConfig
 from momba.networks.layers import project_weights
-
-
-def random_batch(agent: Agent, batch: int, seed: int = 0) -> Batch:
-    """A batch of ``batch`` random transitions of the agent's dimensions."""
-    rng = np.random.default_rng(seed)
-    o, a, d = agent.obs_dim, agent.action_dim, agent.reward_dim
-    return Batch(
-        jnp.asarray(rng.normal(size=(batch, o)), jnp.float32),
-        jnp.asarray(rng.uniform(-1, 1, size=(batch, a)), jnp.float32),
-        jnp.asarray(rng.normal(size=(batch, d)), jnp.float32),
-        jnp.asarray(rng.normal(size=(batch, o)), jnp.float32),
-        jnp.asarray(rng.uniform(size=batch) < 0.05, jnp.float32),
-        jnp.asarray(rng.dirichlet(np.ones(d), size=batch), jnp.float32),
-    )
 
 
 def parts(agent: Agent):
@@ -97,7 +83,7 @@ def main() -> None:
     agent = Agent(config, 11, (-1.0,) * 3, (1.0,) * 3, 2)  # Hopper-v4's dimensions
     state = agent.init(0)
     state = agent.observe_reward(state, jnp.ones(2), jnp.asarray(False))
-    batch = random_batch(agent, args.batch)
+    batch = jax.tree_util.tree_map(jnp.asarray, random_batch(agent, (args.batch,)))
     print(f"devices: {jax.devices()}; critic width {args.width}, batch {args.batch}")
     peak = matmul_peak()
     print(f"fp32 matmul peak (this process): {peak:.1f} GFLOP/s")

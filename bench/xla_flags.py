@@ -43,14 +43,13 @@ def worker(updates: int, utd: int) -> dict[str, float | str]:
     import jax.numpy as jnp
 
     sys.path.insert(0, os.path.dirname(__file__))
-    from update_profile import random_batch
+    from update import random_batch
 
-    from momba.agent import Agent, Batch, compiled
+    from momba.agent import Agent, compiled
     from momba.config import AgentConfig
 
     agent = Agent(AgentConfig(utd=utd), 11, (-1.0,) * 3, (1.0,) * 3, 2)
-    one = random_batch(agent, agent.config.batch_size * utd)
-    batch = Batch(*(x.reshape(utd, agent.config.batch_size, *x.shape[1:]) for x in one))
+    batch = random_batch(agent, (utd, agent.config.batch_size))
     step = compiled(agent)["train_step"]
     state = agent.init(0)
     state = agent.observe_reward(state, jnp.ones(2), jnp.asarray(False))

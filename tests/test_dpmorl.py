@@ -312,7 +312,9 @@ def test_dpmorl_trains_and_writes_a_front_the_report_reads(tmp_path, monkeypatch
     assert (out / "front.png").is_file() and (out / "baseline.log").is_file()
     run = read_run(out)
     assert run.algo == "dpmorl" and run.finished
-    assert list(scratch.iterdir()) == []  # nothing written outside the run folder
+    # nothing written outside the run folder (torch's own empty compile-cache folder,
+    # torchinductor_<user>, appears when torch._inductor is first imported in-process)
+    assert [p for p in scratch.iterdir() if not p.name.startswith("torchinductor_")] == []
     np.testing.assert_allclose(run.hv, [r["hv"] for r in rows])
 
 

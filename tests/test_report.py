@@ -11,7 +11,7 @@ import scipy.stats
 
 from momba.config import Config, preset
 from momba.evaluation.preferences import equally_spaced_preferences
-from momba.report import add_parser, run, stats, write_report
+from momba.report import add_parser, figures, run, stats, write_report
 from momba.report.collect import collect, read_run
 from momba.report.page import build_tables
 from momba.report.tables import analyse
@@ -331,3 +331,138 @@ def test_cli_parser(tmp_path, capsys):
     args = parser.parse_args(["report", str(results), "--out", str(tmp_path / "busy")])
     with pytest.raises(ValueError, match="already holds other files"):
         run(args)
+
+
+# ------------------------------------------------------------------- training time (train_s)
+
+#: (steps, train_s, hv) of each seed: momba-fast takes more seconds per step than capql.
+TIMED = {
+    "momba-fast": {
+        0: ((0, 500, 1000), (0.0, 500.0, 1000.0), (100.0, 300.0, 500.0)),
+        1: ((0, 500, 1000), (0.0, 600.0, 1200.0), (100.0, 500.0, 700.0)),
+    },
+    "capql": {
+        0: ((0, 1000, 2000, 3000), (0.0, 200.0, 400.0, 600.0), (50.0, 100.0, 150.0, 200.0)),
+        1: ((0, 1000, 2000, 3000), (0.0, 250.0, 500.0, 750.0), (50.0, 150.0, 250.0, 350.0)),
+    },
+}
+
+
+def _timed_run(root, label, seed, steps, seconds, hv):
+    config = dataclasses.replace(
+        preset(label), env_id=ENV_A, seed=seed, steps=steps[-1], eval_every=steps[1]
+    )
+    folder = RunFolder(root / label / f"seed_{seed}")
+    folder.create(config.to_dict(), "test")
+    folder.write_metrics(
+        [
+            {"step": s, "hv": h, "eum": h / 100, "train_s": t}
+            for s, t, h in zip(steps, seconds, hv, strict=True)
+        ]
+    )
+    for s in steps:
+        folder.write_front(s, _front(5, seed))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def timed(tmp_path_factory):
+    """Two variants with train_s on ENV_A, and a third whose folders lack the column."""
+    root = tmp_path_factory.mktemp("timed")
+    for label, seeds in TIMED.items():
+        for seed, (steps, seconds, hv) in seeds.items():
+            _timed_run(root, label, seed, steps, seconds, hv)
+    for seed in (0, 1):  # written before metrics.csv had train_s: the column is absent
+        old = _make_run(root / "old", ENV_A, "momba", seed, 800.0)
+        kept = _csv(old.metrics_path)
+        with open(old.metrics_path, "w", newline="") as f:
+            columns = [k for k in kept[0] if k != "train_s"]
+            writer = csv.DictWriter(f, columns, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(kept)
+    return root
+
+
+def test_hv_at_equal_training_time_by_hand(timed):
+    analysis = analyse(collect(timed), reference="capql", reps=REPS)
+    et = analysis.equal_time[ENV_A]
+    # T: the slowest variant's last evaluation, mean over seeds: momba-fast (1000 + 1200) / 2
+    assert et.t_s == pytest.approx(1100.0) and et.slowest == "momba-fast"
+    assert et.common_s == pytest.approx(600.0)  # capql seed 0 ends first
+    fast, capql = et.rows["momba-fast"], et.rows["capql"]
+    # seed 0 ends at 1000 s < T: its last HV, 500, marked; seed 1 at 1100 s, between
+    # (600 s, 500) and (1200 s, 700): 500 + 200 * 500/600
+    assert fast.hv_at_t == pytest.approx([500.0, 500.0 + 200.0 * 500 / 600])
+    assert fast.before_t.tolist() == [True, False]
+    assert capql.hv_at_t == pytest.approx([200.0, 350.0]) and capql.before_t.all()
+    # at T0 = 600 s every seed is interpolated: capql 200 and 250 + 100 * 100/250 = 290,
+    # momba-fast 300 + 200 * 100/500 = 340 and 500
+    assert capql.hv_at_common == pytest.approx([200.0, 290.0])
+    assert fast.hv_at_common == pytest.approx([340.0, 500.0])
+    assert ("momba", ENV_A) not in {(lab, ENV_A) for lab in et.rows}
+
+    rows = {r["label"]: r for r in build_tables(analysis)["equal_time"]}
+    assert set(rows) == {"momba-fast", "capql"}  # momba has no train_s
+    mean_t = (500.0 + 500.0 + 200.0 * 500 / 600) / 2
+    assert rows["momba-fast"]["hv_at_t_mean"] == pytest.approx(mean_t)
+    assert rows["momba-fast"]["hv_at_t_ratio"] == pytest.approx(mean_t / 275.0)
+    assert rows["momba-fast"]["hv_at_common_ratio"] == pytest.approx(420.0 / 245.0)
+    assert rows["capql"]["hv_at_t_ratio"] == pytest.approx(1.0)
+    assert rows["momba-fast"]["before_t"] and rows["capql"]["before_t"]
+    assert rows["capql"]["end_s"] == pytest.approx(675.0)
+    assert [float(v) for v in rows["momba-fast"]["end_s_per_seed"].split()] == [1000.0, 1200.0]
+
+
+def test_report_against_training_time(timed, tmp_path, monkeypatch):
+    xlabels = {}
+    save = figures._save
+
+    def recording_save(fig, stem):
+        xlabels[stem.name] = [ax.get_xlabel() for ax in fig.axes]
+        return save(fig, stem)
+
+    monkeypatch.setattr(figures, "_save", recording_save)
+    parser = argparse.ArgumentParser(prog="momba")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    out = tmp_path / "report"
+    argv = ["report", str(timed), "--out", str(out), "--reps", str(REPS), "--x", "train_s"]
+    args = parser.parse_args([*argv, "--reference", "capql"])
+    assert run(args) == 0
+    slug = ENV_A.replace("/", "_")
+    for suffix in (".png", ".pdf"):
+        path = out / "figures" / f"curves_{slug}{suffix}"
+        assert path.is_file() and path.stat().st_size > 0
+    # the curves reach 1000 s (momba-fast's common range ends where seed 0 ends): minutes
+    assert xlabels[f"curves_{slug}"] == ["training time (min), evaluations excluded"] * 2
+    assert figures.time_unit(600.0) == ("s", 1.0) and figures.time_unit(4e4) == ("h", 3600.0)
+    curves = [r for r in _csv(out / "tables" / "curves_train_s.csv") if r["metric"] == "hv"]
+    fast = {float(r["train_s"]): float(r["iqm"]) for r in curves if r["label"] == "momba-fast"}
+    # every seed's own evaluation times inside [0, 1000] s; seed 1 at 500 s: 100 + 400 * 5/6
+    assert fast == pytest.approx(
+        {
+            0.0: 100.0,
+            500.0: (300 + 100 + 400 * 5 / 6) / 2,
+            600.0: 420.0,
+            1000.0: (500 + 500 + 200 * 400 / 600) / 2,
+        }
+    )
+    assert {r["label"] for r in curves} == {"momba-fast", "capql"}
+    text = (out / "report.md").read_text()
+    assert "## HV at equal training time" in text and "equal_time.csv" in text
+    assert "T = 1100 s (18.3 min), `momba-fast`'s last" in text and "T₀ = 600 s (10 min)" in text
+    assert "`capql` seed 0: its last evaluation, at 600 s (10 min)" in text
+    assert "`momba-fast` seed 1:" not in text  # seed 1 reaches T
+    equal = {r["label"]: r for r in _csv(out / "tables" / "equal_time.csv")}
+    assert float(equal["momba-fast"]["hv_at_common_mean"]) == pytest.approx(420.0)
+    # the folders without train_s: one line naming a folder, left out, no crash
+    notes = [n for n in json.loads((out / "report.json").read_text())["notes"] if "train_s" in n]
+    assert len(notes) == 1 and "\n" not in notes[0]
+    assert str(timed / "old") in notes[0] and "momba" in notes[0]
+    assert "and figures" in notes[0] and notes[0] in text
+    # the default stays steps, and the table is there too
+    write_report(timed, tmp_path / "steps", reference="capql", reps=REPS)
+    assert xlabels[f"curves_{slug}"] == ["environment steps"] * 2
+    assert _csv(tmp_path / "steps" / "tables" / "equal_time.csv")
+    assert not (tmp_path / "steps" / "tables" / "curves_train_s.csv").read_text()
+    with pytest.raises(ValueError, match="--x 'time' is invalid; allowed: step, train_s"):
+        write_report(timed, tmp_path / "bad", reference="capql", reps=REPS, x="time")

@@ -12,11 +12,15 @@ from __future__ import annotations
 
 from momba._lazy import lazy_attributes
 
+#: What ``momba report --x`` draws the training curves against: environment steps, or
+#: ``metrics.csv``'s ``train_s`` (cumulative training seconds, evaluations excluded).
+X_AXES = ("step", "train_s")
+
 _LAZY = {
     "add_parser": "momba.report.cli",
     "run": "momba.report.cli",
     "write_report": "momba.report.page",
 }
 
-__all__ = sorted(_LAZY)
+__all__ = sorted([*_LAZY, "X_AXES"])
 __getattr__ = lazy_attributes(__name__, _LAZY)

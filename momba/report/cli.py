@@ -13,11 +13,12 @@ import argparse
 import sys
 from pathlib import Path
 
+from momba.report import X_AXES
 from momba.report.stats import DEFAULT_REPS, DEFAULT_SEED
 
 
 def add_parser(subparsers) -> None:
-    """Register ``report RESULTS_ROOT [--out DIR] [--reference LABEL] ...`` on ``subparsers``.
+    """Register ``report RESULTS_ROOT [--out DIR] [--reference LABEL] [--x AXIS] ...``.
 
     Args:
         subparsers: the object ``argparse.ArgumentParser.add_subparsers`` returned.
@@ -57,6 +58,13 @@ def add_parser(subparsers) -> None:
         help="bootstrap seed (default %(default)s)",
     )
     p.add_argument(
+        "--x",
+        choices=X_AXES,
+        default="step",
+        help="what the training curves are drawn against: environment steps, or train_s, "
+        "the cumulative training seconds, evaluations excluded (default %(default)s)",
+    )
+    p.add_argument(
         "--include-incomplete",
         action="store_true",
         help="use unfinished runs too, at the last step all seeds of a group reached",
@@ -80,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         reps=args.reps,
         seed=args.seed,
         include_incomplete=args.include_incomplete,
+        x=args.x,
     )
     print(page)
     return 0

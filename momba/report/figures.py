@@ -95,25 +95,47 @@ def seed_colours(n: int) -> list[tuple[float, ...]]:
     return [cmap(0.75 * s / max(1, n - 1)) for s in range(n)]
 
 
-def plot_curves(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
-    """HV and EUM against environment steps on one task, one line per variant.
+def time_unit(seconds: float) -> tuple[str, float]:
+    """The unit a time axis reaching ``seconds`` reads best in, and its length in seconds.
 
-    Lines are the IQM over seeds at each evaluation step common to a variant's
-    seeds, bands its 95% stratified-bootstrap interval.
+    ``("s", 1)`` up to 10 minutes, ``("min", 60)`` up to 10 hours, ``("h", 3600)`` beyond:
+    tick labels then stay below a few hundred.
+    """
+    if seconds <= 600:
+        return "s", 1.0
+    if seconds <= 36_000:
+        return "min", 60.0
+    return "h", 3600.0
+
+
+def plot_curves(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
+    """HV and EUM against environment steps (or training time) on one task, one line per variant.
+
+    With ``analysis.x == "step"``, lines are the IQM over seeds at each evaluation step
+    common to a variant's seeds; with ``"train_s"``, the IQM over seeds at each time of the
+    variant's common time grid (:class:`momba.report.tables.TimeCurve`: each seed
+    interpolated linearly, nothing extrapolated), against training seconds (evaluations
+    excluded) in the unit of :func:`time_unit`. Bands are the 95% stratified-bootstrap
+    interval.
     """
     plt = _pyplot()
     from matplotlib.ticker import EngFormatter
 
-    labels = [label for label in analysis.labels if (env_id, label) in analysis.groups]
+    by_time = analysis.x == "train_s"
+    source = analysis.time_curves if by_time else analysis.groups
+    labels = [label for label in analysis.labels if (env_id, label) in source]
+    if by_time:
+        longest = max((source[(env_id, label)].seconds[-1] for label in labels), default=0.0)
+        unit, scale = time_unit(float(longest))
     colour = colours(analysis.labels, analysis.reference)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, metric, name in zip(
         axes, ("hv", "eum"), ("hypervolume", "expected utility"), strict=True
     ):
         for label in labels:
-            gs = analysis.groups[(env_id, label)]
+            gs = source[(env_id, label)]
             est = getattr(gs, metric)
-            x = gs.group.steps
+            x = gs.seconds / scale if by_time else gs.group.steps
             y = np.array([e.point for e in est])
             lo = np.array([e.low for e in est])
             hi = np.array([e.high for e in est])
@@ -127,15 +149,19 @@ def plot_curves(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
                 ax.fill_between(x, lo, hi, color=colour[label], alpha=0.15, lw=0)
         if not labels:
             no_data(ax)
-        ax.set_xlabel("environment steps")
+        if by_time:
+            ax.set_xlabel(f"training time ({unit}), evaluations excluded")
+        else:
+            ax.set_xlabel("environment steps")
+            # 0, 5k, 10k, ..., 1M: full digits run into each other at 20k or 1M steps
+            ax.xaxis.set_major_formatter(EngFormatter(sep=""))
         ax.set_ylabel(f"{name} (IQM over seeds)")
-        # 0, 5k, 10k, ..., 1M: full digits run into each other at 20k or 1M steps
-        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
         ax.tick_params(labelsize=TICK_SIZE)
         ax.grid(alpha=0.3)
     if labels:
         axes[1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
-    fig.suptitle(f"{env_id}: training curves (IQM, 95% CI)")
+    against = "against training time" if by_time else "training curves"
+    fig.suptitle(f"{env_id}: {against} (IQM, 95% CI)")
     return _save(fig, stem)
 
 

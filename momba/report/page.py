@@ -30,7 +30,9 @@ TABLES = (
     "runs",
     "per_task",
     "per_step",
+    "equal_time",
     "curves",
+    "curves_train_s",
     "reference_means",
     "aggregate",
     "norm_ablation",
@@ -165,7 +167,14 @@ def build_tables(analysis: Analysis) -> dict[str, list[dict[str, Any]]]:
         "runs": runs,
         "per_task": per_task,
         "per_step": per_step_table(analysis),
+        "equal_time": equal_time_table(analysis),
         "curves": curves,
+        "curves_train_s": [
+            {"env_id": env, "label": label, "metric": metric, "train_s": float(t)} | e.to_dict()
+            for (env, label), tc in sorted(analysis.time_curves.items())
+            for metric in METRICS
+            for t, e in zip(tc.seconds, getattr(tc, metric), strict=True)
+        ],
         "reference_means": reference_means,
         "aggregate": aggregate,
         "norm_ablation": norm,
@@ -212,6 +221,52 @@ def per_step_table(analysis: Analysis) -> list[dict[str, Any]]:
                     row[f"{metric}_per_seed"] = " ".join(repr(float(v)) for v in values)
                     row[f"{metric}_ratio"] = mean / base if base else ""
                 rows.append(row)
+    return rows
+
+
+def equal_time_table(analysis: Analysis) -> list[dict[str, Any]]:
+    """HV of every (task, variant) at equal training time (:func:`momba.report.tables.equal_time`).
+
+    One record per (task, variant): ``t_s`` (T, the training seconds the slowest variant
+    needed for its last evaluation, mean over its seeds) and ``slowest``; the variant's
+    ``end_s`` (mean over seeds) and ``end_s_per_seed``; ``hv_at_t_mean`` and
+    ``hv_at_t_per_seed`` (interpolated at T, or a seed's last evaluation where it ends before
+    T: ``before_t`` is then true); ``hv_at_t_ratio``, that mean over the reference's; and the
+    same at ``common_s``, the training time every seed of the task reached
+    (``hv_at_common_*``). Ratios are empty where the reference has no ``train_s`` on the task
+    or its mean is 0.
+    """
+    rows: list[dict[str, Any]] = []
+    for env in analysis.collection.env_ids:
+        et = analysis.equal_time.get(env)
+        if et is None:
+            continue
+        ref = et.rows.get(analysis.reference)
+        for label in analysis.labels:
+            r = et.rows.get(label)
+            if r is None:
+                continue
+            row: dict[str, Any] = {
+                "env_id": env,
+                "label": label,
+                "num_seeds": len(r.seeds),
+                "seeds": " ".join(map(str, r.seeds)),
+                "t_s": et.t_s,
+                "slowest": et.slowest,
+                "end_s": r.mean_end_s,
+                "end_s_per_seed": " ".join(repr(float(v)) for v in r.end_s),
+                "before_t": bool(r.before_t.any()),
+            }
+            for at in ("t", "common"):
+                values = getattr(r, f"hv_at_{at}")
+                mean = float(values.mean())
+                base = float(getattr(ref, f"hv_at_{at}").mean()) if ref is not None else 0.0
+                if at == "common":
+                    row["common_s"] = et.common_s
+                row[f"hv_at_{at}_mean"] = mean
+                row[f"hv_at_{at}_per_seed"] = " ".join(repr(float(v)) for v in values)
+                row[f"hv_at_{at}_ratio"] = mean / base if base and math.isfinite(base) else ""
+            rows.append(row)
     return rows
 
 
@@ -267,6 +322,7 @@ def write_report(
     reps: int = stats.DEFAULT_REPS,
     seed: int = stats.DEFAULT_SEED,
     include_incomplete: bool = False,
+    x: str = "step",
 ) -> Path:
     """Read every run folder under ``root`` and write the report folder ``out``.
 
@@ -278,17 +334,19 @@ def write_report(
         reps: bootstrap replications of every interval.
         seed: seed of the bootstrap.
         include_incomplete: keep unfinished runs (see :func:`momba.report.collect.collect`).
+        x: what the training curves are drawn against: ``step`` (environment steps) or
+            ``train_s`` (cumulative training time, evaluations excluded).
 
     Returns:
         The path of ``report.md``.
 
     Raises:
-        ValueError: one line, for a bad root, reference, ``reps`` or ``out``.
+        ValueError: one line, for a bad root, reference, ``reps``, ``out`` or ``x``.
     """
     root, out = Path(root), Path(out)
     _check_out(out)
     collection = collect(root, include_incomplete=include_incomplete)
-    analysis = analyse(collection, reference=reference, reps=reps, seed=seed)
+    analysis = analyse(collection, reference=reference, reps=reps, seed=seed, x=x)
     _clean_out(out)
     fig_dir = out / "figures"
     figs: dict[str, list[Path]] = {}
@@ -318,6 +376,7 @@ def write_report(
             "confidence": stats.CONFIDENCE,
         },
         "include_incomplete": include_incomplete,
+        "x": x,
         "notes": analysis.notes,
         "figures": {k: [_rel(p, out) for p in v] for k, v in figs.items()},
         "tables": tables,
@@ -326,6 +385,90 @@ def write_report(
     page = out / "report.md"
     page.write_text(_markdown(analysis, tables, figs, out))
     return page
+
+
+def _seconds(x: float) -> str:
+    """Training seconds for the page: ``"1812 s (30.2 min)"``, ``"45.5 s"``."""
+    if x >= 120:
+        unit, scale = ("h", 3600) if x >= 7200 else ("min", 60)
+        return f"{x:.0f} s ({x / scale:.3g} {unit})"
+    return f"{_num(x)} s"
+
+
+def _equal_time_markdown(analysis: Analysis, rows: list[dict[str, Any]]) -> list[str]:
+    """The section "HV at equal training time": one table per task."""
+    ref = analysis.reference
+    md = [
+        "## HV at equal training time",
+        "",
+        "Which variant gives the better front for the same training time (metrics.csv's "
+        "`train_s`: cumulative training seconds, every evaluation excluded). Per task, T is "
+        "the training time the slowest variant needed for its last evaluation (the largest, "
+        "over variants, of the mean over seeds of each seed's `train_s` at its last "
+        "evaluation); each seed's HV is interpolated linearly at T between its two "
+        "evaluations around it. Nothing is extrapolated: a seed whose last evaluation is "
+        "before T gives its last evaluation's HV, and its variant is marked † (it had less "
+        "training time than T: read its HV as what it reached in its own budget). The last "
+        "columns compare every variant at T₀, the training time every seed of the task "
+        "reached (the earliest last evaluation of any seed), where every value is "
+        f"interpolated: the fair comparison per CPU-second. Ratios: the mean over seeds "
+        f"divided by the mean of `{ref}` at the same time. Table: "
+        "[equal_time.csv](tables/equal_time.csv).",
+        "",
+    ]
+    if not rows:
+        return md + ["*No run with `train_s` (see Notes).*", ""]
+    for env in analysis.collection.env_ids:
+        mine = [r for r in rows if r["env_id"] == env]
+        if not mine:
+            continue
+        table = []
+        for r in mine:
+            mark = "†" if r["before_t"] else ""
+            cells = [f"`{r['label']}`", str(r["num_seeds"]), _seconds(r["end_s"]) + mark]
+            for at in ("t", "common"):
+                ratio = r[f"hv_at_{at}_ratio"]
+                cells += [
+                    f"{_num(r[f'hv_at_{at}_mean'])}{mark if at == 't' else ''} "
+                    f"({_seeds(r[f'hv_at_{at}_per_seed'])})",
+                    f"{ratio:.2f}" if ratio != "" else "–",
+                ]
+            table.append(cells)
+        first = mine[0]
+        daggers = [r for r in mine if r["before_t"]]
+        md += [
+            f"### {env}",
+            "",
+            f"T = {_seconds(first['t_s'])}, `{first['slowest']}`'s last evaluation; "
+            f"T₀ = {_seconds(first['common_s'])}.",
+            "",
+            _md_table(
+                [
+                    "variant",
+                    "seeds",
+                    "last evaluation at",
+                    "HV at T, mean (per seed)",
+                    f"/ {ref}",
+                    "HV at T₀, mean (per seed)",
+                    f"/ {ref}",
+                ],
+                table,
+            ),
+            "",
+        ]
+        if daggers:
+            ends = [
+                f"`{r['label']}` seed {seed}: its last evaluation, at {_seconds(float(end))}"
+                for r in daggers
+                for seed, end in zip(r["seeds"].split(), r["end_s_per_seed"].split(), strict=True)
+                if float(end) < r["t_s"]
+            ]
+            md += [
+                "† " + "; ".join(ends) + ", is before T: that evaluation's HV is shown "
+                "(nothing extrapolated).",
+                "",
+            ]
+    return md
 
 
 def _markdown(
@@ -467,11 +610,21 @@ def _markdown(
             headers += [f"{m.upper()} mean (per seed)", f"{m.upper()} / {ref}"]
         md += [f"### {env}", "", _md_table(headers, rows), ""]
 
+    md += _equal_time_markdown(analysis, tables["equal_time"])
+
     md += [
         "## Training curves",
         "",
-        "IQM over seeds at each evaluation step all seeds share; "
-        "bands: 95% stratified-bootstrap intervals.",
+        (
+            "Against training time (`--x train_s`: metrics.csv's `train_s`, cumulative training "
+            "seconds, evaluations excluded). Each seed's HV and EUM are interpolated linearly "
+            "onto a common time grid (every seed's own evaluation times between the latest "
+            "first evaluation and the earliest last one; nothing extrapolated), then the IQM "
+            "over seeds is taken at each grid time; bands: 95% stratified-bootstrap intervals."
+            if analysis.x == "train_s"
+            else "IQM over seeds at each evaluation step all seeds share; "
+            "bands: 95% stratified-bootstrap intervals."
+        ),
         "",
     ]
     for env in col.env_ids:

@@ -18,6 +18,10 @@ the helpers of :mod:`momba.report.stats`; :mod:`momba.report.page` writes it out
 * Critic-size study: aggregate normalised HV of each
   :data:`momba.config.CRITIC_SIZE_GRID` cell present, on the tasks every
   present cell ran.
+* Training time (``metrics.csv``'s ``train_s``, evaluations excluded): each seed's HV and EUM
+  interpolated linearly at given training times, never beyond the seed's own first and last
+  evaluation (:func:`at_times`); the curves against training time (:func:`time_curve`) and
+  HV at equal training time per task (:func:`equal_time`).
 """
 
 from __future__ import annotations
@@ -28,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from momba.report import stats
-from momba.report.collect import Collection, Group
+from momba.report import X_AXES, stats
+from momba.report.collect import Collection, Group, Run
 from momba.report.stats import Estimate
 
 METRICS = ("hv", "eum")
@@ -143,6 +147,185 @@ class CriticSizeRow:
     estimate: Estimate
 
 
+# ------------------------------------------------------------------------- training time
+
+
+def at_times(seconds: np.ndarray, values: np.ndarray, at: np.ndarray | float) -> np.ndarray:
+    """One seed's ``values`` interpolated linearly at the training times ``at``; no extrapolation.
+
+    Args:
+        seconds: ``(m,)`` the seed's ``train_s`` at its evaluations, non-decreasing (s).
+        values: ``(m,)`` HV or EUM at those evaluations.
+        at: the training times wanted (s), any shape.
+
+    Returns:
+        Values of ``at``'s shape: linear between the two evaluations around each time, NaN
+        before the seed's first evaluation or after its last.
+    """
+    at = np.asarray(at, dtype=np.float64)
+    out = np.interp(at, seconds, values)
+    return np.where((at >= seconds[0]) & (at <= seconds[-1]), out, np.nan)
+
+
+@dataclasses.dataclass(frozen=True)
+class SeedTimes:
+    """One seed's evaluations against training time (the group's common steps with ``train_s``).
+
+    Attributes:
+        seed: the run's seed.
+        seconds: ``(m,)`` ``train_s`` at each evaluation (s), non-decreasing.
+        hv: ``(m,)`` hypervolume at each evaluation.
+        eum: ``(m,)`` expected utility at each evaluation.
+    """
+
+    seed: int
+    seconds: np.ndarray
+    hv: np.ndarray
+    eum: np.ndarray
+
+    @property
+    def end_s(self) -> float:
+        """Training seconds at the seed's last evaluation."""
+        return float(self.seconds[-1])
+
+
+def group_times(group: Group) -> tuple[list[SeedTimes], list[Run]]:
+    """Each seed of ``group`` against training time, and the runs without any ``train_s``.
+
+    A seed keeps the group's common evaluation steps (:attr:`Group.steps`) at which its
+    ``train_s`` is a number; a run with none (a folder written before the column existed) is
+    returned in the second list instead.
+    """
+    seeds, missing = [], []
+    for i, run in enumerate(group.runs):
+        where = {int(s): k for k, s in enumerate(run.steps)}
+        seconds = run.train_s[[where[int(s)] for s in group.steps]]
+        ok = np.isfinite(seconds)
+        if not ok.any():
+            missing.append(run)
+            continue
+        seeds.append(SeedTimes(run.seed, seconds[ok], group.hv[i, ok], group.eum[i, ok]))
+    return seeds, missing
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeCurve:
+    """IQM over seeds, with 95% intervals, of one group against training time.
+
+    Attributes:
+        group: the group.
+        seconds: ``(T,)`` the common time grid (s): every seed's own evaluation times between
+            the latest first evaluation and the earliest last one, so that every seed covers it.
+        hv_seeds: ``(num_seeds, T)`` each seed's HV interpolated linearly onto ``seconds``.
+        eum_seeds: ``(num_seeds, T)`` the same for EUM.
+        hv: one :class:`Estimate` of the IQM over seeds per time of ``seconds``.
+        eum: the same for EUM.
+    """
+
+    group: Group
+    seconds: np.ndarray
+    hv_seeds: np.ndarray
+    eum_seeds: np.ndarray
+    hv: list[Estimate]
+    eum: list[Estimate]
+
+
+def time_curve(seeds: Sequence[SeedTimes], group: Group, reps: int, seed: int) -> TimeCurve | None:
+    """The curves of ``group`` against training time, or ``None`` when its seeds share no time.
+
+    Each seed is interpolated (:func:`at_times`) onto the grid of :attr:`TimeCurve.seconds`
+    before the IQM and its interval are taken at each grid time, as :func:`group_stats` does
+    at each step.
+    """
+    lo = max(s.seconds[0] for s in seeds)
+    hi = min(s.end_s for s in seeds)
+    grid = np.unique(np.concatenate([s.seconds for s in seeds]))
+    grid = grid[(grid >= lo) & (grid <= hi)]
+    if not len(grid):
+        return None
+    hv = np.stack([at_times(s.seconds, s.hv, grid) for s in seeds])
+    eum = np.stack([at_times(s.seconds, s.eum, grid) for s in seeds])
+    estimates = stats.columnwise_iqm_ci(np.hstack([hv, eum]), reps=reps, seed=seed)
+    T = len(grid)
+    return TimeCurve(group, grid, hv, eum, estimates[:T], estimates[T:])
+
+
+@dataclasses.dataclass(frozen=True)
+class EqualTimeRow:
+    """One variant's HV at the equal training times of its task.
+
+    Attributes:
+        label: the variant.
+        seeds: its seeds (with ``train_s``).
+        end_s: ``(num_seeds,)`` each seed's training seconds at its last evaluation.
+        hv_at_t: ``(num_seeds,)`` each seed's HV at :attr:`EqualTime.t_s`, interpolated; a
+            seed whose last evaluation is before that time gives that evaluation's HV.
+        before_t: ``(num_seeds,)`` whether the seed's last evaluation is before
+            :attr:`EqualTime.t_s` (its ``hv_at_t`` is then not at that time).
+        hv_at_common: ``(num_seeds,)`` each seed's HV at :attr:`EqualTime.common_s`,
+            interpolated (every seed covers that time).
+    """
+
+    label: str
+    seeds: tuple[int, ...]
+    end_s: np.ndarray
+    hv_at_t: np.ndarray
+    before_t: np.ndarray
+    hv_at_common: np.ndarray
+
+    @property
+    def mean_end_s(self) -> float:
+        """The variant's training seconds at its last evaluation: the mean over its seeds."""
+        return float(self.end_s.mean())
+
+
+@dataclasses.dataclass(frozen=True)
+class EqualTime:
+    """HV of every variant of one task at equal training times.
+
+    Attributes:
+        env_id: the task.
+        t_s: ``T`` (s), the training time the slowest variant needed for its last
+            evaluation: the largest over variants of :attr:`EqualTimeRow.mean_end_s`.
+        slowest: the variant that sets ``t_s``.
+        common_s: the training time every seed of every variant reached (s): the smallest
+            last-evaluation time of any seed, where no value is extrapolated or cut short.
+        rows: ``{label: EqualTimeRow}``.
+    """
+
+    env_id: str
+    t_s: float
+    slowest: str
+    common_s: float
+    rows: dict[str, EqualTimeRow]
+
+
+def equal_time(env_id: str, times: dict[str, list[SeedTimes]]) -> EqualTime:
+    """HV at equal training time on one task, from each variant's seeds against time.
+
+    Args:
+        env_id: the task.
+        times: ``{label: seeds}`` of the variants with ``train_s`` (:func:`group_times`).
+    """
+    ends = {label: float(np.mean([s.end_s for s in seeds])) for label, seeds in times.items()}
+    slowest = max(ends, key=lambda label: (ends[label], label))
+    t_s = ends[slowest]
+    common_s = min(s.end_s for seeds in times.values() for s in seeds)
+    rows = {}
+    for label, seeds in times.items():
+        end = np.array([s.end_s for s in seeds])
+        before = end < t_s
+        hv_t = np.array(
+            [
+                s.hv[-1] if b else float(at_times(s.seconds, s.hv, t_s))
+                for s, b in zip(seeds, before, strict=True)
+            ]
+        )
+        hv_c = np.array([float(at_times(s.seconds, s.hv, common_s)) for s in seeds])
+        rows[label] = EqualTimeRow(label, tuple(s.seed for s in seeds), end, hv_t, before, hv_c)
+    return EqualTime(env_id, t_s, slowest, common_s, rows)
+
+
 @dataclasses.dataclass
 class Analysis:
     """All numbers of one report.
@@ -160,6 +343,11 @@ class Analysis:
         critic_size: rows of the critic-size study (empty when no cell ran) and
             the tasks they are aggregated over.
         notes: remarks for the report (what was skipped and why).
+        x: what the training curves are drawn against (one of :data:`momba.report.X_AXES`).
+        time_curves: ``{(env_id, label): TimeCurve}``, the curves against training time
+            (filled only when ``x`` is ``train_s``; groups without ``train_s`` are absent).
+        equal_time: ``{env_id: EqualTime}``, HV at equal training time per task (tasks where
+            no group has ``train_s`` are absent).
     """
 
     collection: Collection
@@ -173,6 +361,9 @@ class Analysis:
     norm_ablation: NormAblation | None
     critic_size: tuple[list[CriticSizeRow], tuple[str, ...]]
     notes: list[str]
+    x: str = "step"
+    time_curves: dict[tuple[str, str], TimeCurve] = dataclasses.field(default_factory=dict)
+    equal_time: dict[str, EqualTime] = dataclasses.field(default_factory=dict)
 
     @property
     def labels(self) -> list[str]:
@@ -216,13 +407,26 @@ def analyse(
     reference: str = "momba",
     reps: int = stats.DEFAULT_REPS,
     seed: int = stats.DEFAULT_SEED,
+    x: str = "step",
 ) -> Analysis:
     """Compute every table of the report.
 
+    Args:
+        collection: what was read.
+        reference: the label whose mean final score normalises each task.
+        reps: bootstrap replications of every interval.
+        seed: bootstrap seed.
+        x: what the training curves are drawn against (one of
+            :data:`momba.report.X_AXES`); ``train_s`` also computes
+            :attr:`Analysis.time_curves`.
+
     Raises:
-        ValueError: one line, when ``reference`` is not the label of any group.
+        ValueError: one line, when ``reference`` is not the label of any group, or ``x`` is
+            not one of :data:`momba.report.X_AXES`.
     """
     stats._check_reps(reps)
+    if x not in X_AXES:
+        raise ValueError(f"--x {x!r} is invalid; allowed: {', '.join(X_AXES)}")
     labels = sorted({label for _, label in collection.groups})
     if reference not in labels:
         raise ValueError(
@@ -277,7 +481,40 @@ def analyse(
     )
     analysis.norm_ablation = norm_ablation(analysis)
     analysis.critic_size = critic_size(analysis)
+    analysis.x = x
+    training_time(analysis)
     return analysis
+
+
+def training_time(analysis: Analysis) -> None:
+    """Fill :attr:`Analysis.equal_time` (and, for ``x`` = ``train_s``, its ``time_curves``).
+
+    A group with a run lacking ``train_s`` gets a note naming that folder and is left out
+    of both.
+    """
+    also = " and figures" if analysis.x == "train_s" else ""
+    times: dict[str, dict[str, list[SeedTimes]]] = {}
+    for (env, label), g in analysis.collection.groups.items():
+        seeds, missing = group_times(g)
+        if missing:
+            more = f" (and {len(missing) - 1} more run folder(s))" if len(missing) > 1 else ""
+            analysis.notes.append(
+                f"{env} / {label}: {missing[0].path} has no train_s in metrics.csv{more} "
+                f"(written before the column existed); left out of the training-time table"
+                f"{also}"
+            )
+            continue
+        times.setdefault(env, {})[label] = seeds
+        if analysis.x == "train_s":
+            curve = time_curve(seeds, g, analysis.reps, analysis.seed)
+            if curve is None:
+                analysis.notes.append(
+                    f"{env} / {label}: seeds {g.seeds} share no training time; left out of "
+                    "the training-time figures"
+                )
+            else:
+                analysis.time_curves[(env, label)] = curve
+    analysis.equal_time = {env: equal_time(env, by_label) for env, by_label in times.items()}
 
 
 def _common_tasks(normalised: dict[tuple[str, str], np.ndarray], labels: Sequence[str]) -> tuple:

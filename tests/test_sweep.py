@@ -158,6 +158,29 @@ def test_learning_benchmark_sweep():
     assert cpu.seeds_per_trial == 1  # the committed results' grouping: digits depend on it
 
 
+def test_cpu_time_sweep():
+    full, cpu = (load_sweep(REPO / "sweeps/cpu_time.yaml", scale=s) for s in (None, "cpu"))
+    envs = {"momba/Walker2d-v4", "momba/Hopper-v4", "momba/HalfCheetah-v4"}
+    for sweep in (full, cpu):
+        assert {t.config.env_id for t in sweep.trials} == envs
+        assert {t.config.seed for t in sweep.trials} == {0, 1}
+        budgets = {(t.config.label, t.config.algo, t.config.steps) for t in sweep.trials}
+        assert budgets == {("momba-fast", "momba", 20_000), ("capql-mb", "capql-mb", 100_000)}
+        assert {t.config.eval_every for t in sweep.trials} == {5_000}
+        assert len(sweep.trials) == 2 * 3 * 2
+    assert {(t.config.eval_prefs, t.config.eval_episodes) for t in full.trials} == {(100, 5)}
+    assert {(t.config.eval_prefs, t.config.eval_episodes) for t in cpu.trials} == {(20, 2)}
+    assert {t.config.checkpoint_every for t in cpu.trials} == {2_500}
+    assert cpu.resources["num_cpus"] == 2  # one trial at a time on a 2-core machine
+    assert cpu.seeds_per_trial == 1
+    assert cpu.root == Path("runs") / "cpu_time-cpu"
+    # momba-fast's trials are the learning benchmark's (same config at --scale cpu)
+    learning = load_sweep(REPO / "sweeps/learning.yaml", scale="cpu")
+    fast = {t.id: t.config for t in learning.trials if t.config.label == "momba-fast"}
+    mine = [t for t in cpu.trials if t.config.label == "momba-fast" and t.id in fast]
+    assert len(mine) == 6 and all(t.config == fast[t.id] for t in mine)
+
+
 @pytest.mark.parametrize("path", PAPER_SWEEPS, ids=[p.stem for p in PAPER_SWEEPS])
 def test_shipped_sweeps_expand(path):
     full, cpu = load_sweep(path), load_sweep(path, scale="cpu")

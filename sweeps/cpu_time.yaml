@@ -1,0 +1,32 @@
+# HV per CPU-second (issue 23; docs/report.md "Training time"): momba-fast against
+# morl-baselines' CAPQL at equal *training time*, not equal steps, on the learning benchmark's
+# three tasks. On a 2-core CPU one momba-fast step costs about ten capql-mb steps, so capql-mb
+# gets 100k steps to momba-fast's 20k: about as much training time or more (metrics.csv's
+# train_s, cumulative training seconds with every evaluation excluded, timed the same way for
+# both). Evaluation as in sweeps/learning.yaml --scale cpu.
+#   momba sweep sweeps/cpu_time.yaml --scale cpu     # 12 trials, one at a time (2 cores): hours
+#   momba report runs/cpu_time-cpu --x train_s --reference capql-mb
+#                                   # curves against training time, "HV at equal training time"
+#   momba sweep sweeps/cpu_time.yaml                 # the same budgets, SPEC §4 evaluation
+# Compare train_s only between runs of one machine under the same load: keep one trial at a
+# time (num_cpus 2 on a 2-core machine), as the cpu scale does.
+name: cpu_time
+description: momba-fast (20k steps) against capql-mb (100k steps) at equal training time
+envs:
+  - momba/Walker2d-v4
+  - momba/Hopper-v4
+  - momba/HalfCheetah-v4
+seeds: 2
+variants:                  # each variant's own budget: no scale below sets steps
+  - {preset: momba-fast, steps: 20000}
+  - {algo: capql-mb, steps: 100000}
+set:                       # SPEC §4's 100 preferences x 5 episodes, every 5k steps
+  eval_every: 5000
+  eval_prefs: 100
+  eval_episodes: 5
+resources: {num_cpus: 1, num_gpus: 0}
+scales:
+  cpu:                     # sweeps/learning.yaml's cpu evaluation, grouping and resources
+    set: {eval_every: 5000, eval_prefs: 20, eval_episodes: 2, checkpoint_every: 2500}
+    resources: {num_cpus: 2, num_gpus: 0}   # one trial at a time on a 2-core machine
+    seeds_per_trial: 1

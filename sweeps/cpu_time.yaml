@@ -1,9 +1,10 @@
 # HV per CPU-second (issue 23; docs/report.md "Training time"): momba-fast against
 # morl-baselines' CAPQL at equal *training time*, not equal steps, on the learning benchmark's
 # three tasks. On a 2-core CPU one momba-fast step costs about ten capql-mb steps, so capql-mb
-# gets 100k steps to momba-fast's 20k: about as much training time or more (metrics.csv's
-# train_s, cumulative training seconds with every evaluation excluded, timed the same way for
-# both). Evaluation as in sweeps/learning.yaml --scale cpu.
+# gets 100k steps to momba-fast's 20k: about momba-fast's training time for 10k or more
+# (metrics.csv's train_s, cumulative training seconds with every evaluation excluded, timed
+# the same way for both); the report compares them at the time every seed reached (T0) and at
+# the slowest variant's last evaluation (T). Evaluation as in sweeps/learning.yaml --scale cpu.
 #   momba sweep sweeps/cpu_time.yaml --scale cpu     # 12 trials, one at a time (2 cores): hours
 #   momba report runs/cpu_time-cpu --x train_s --reference capql-mb
 #                                   # curves against training time, "HV at equal training time"

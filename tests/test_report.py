@@ -11,7 +11,7 @@ import scipy.stats
 
 from momba.config import Config, preset
 from momba.evaluation.preferences import equally_spaced_preferences
-from momba.report import add_parser, figures, run, stats, write_report
+from momba.report import add_parser, figures, run, stats, tables, write_report
 from momba.report.collect import collect, read_run
 from momba.report.page import build_tables
 from momba.report.tables import analyse
@@ -384,6 +384,9 @@ def timed(tmp_path_factory):
 
 
 def test_hv_at_equal_training_time_by_hand(timed):
+    # linear between evaluations, NaN outside a seed's own first and last evaluation
+    at = tables.at_times(np.array([0.0, 10.0, 30.0]), np.array([1.0, 3.0, 4.0]), [-1, 5, 20, 31])
+    np.testing.assert_allclose(at, [np.nan, 2.0, 3.5, np.nan])
     analysis = analyse(collect(timed), reference="capql", reps=REPS)
     et = analysis.equal_time[ENV_A]
     # T: the slowest variant's last evaluation, mean over seeds: momba-fast (1000 + 1200) / 2

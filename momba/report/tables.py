@@ -257,7 +257,7 @@ class EqualTimeRow:
     Attributes:
         label: the variant.
         seeds: its seeds (with ``train_s``).
-        end_s: ``(num_seeds,)`` each seed's training seconds at its last evaluation.
+        end_s: ``(num_seeds,)`` each seed's training seconds at its last evaluation (s).
         hv_at_t: ``(num_seeds,)`` each seed's HV at :attr:`EqualTime.t_s`, interpolated; a
             seed whose last evaluation is before that time gives that evaluation's HV.
         before_t: ``(num_seeds,)`` whether the seed's last evaluation is before

@@ -22,8 +22,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "momba"
 #: A module belongs to the layer of the longest prefix that names it (``momba`` itself is
 #: the package's ``__init__``, which imports only the environments). Leaves that import
 #: nothing of momba sit at the bottom wherever their file is: ``momba.training.files``
-#: (atomic writes) and ``momba.deploy.extras`` (optional-dependency hints, also used by the
-#: TensorBoard hook).
+#: (atomic writes), ``momba.deploy.extras`` (optional-dependency hints, also used by the
+#: TensorBoard hook) and ``momba.provenance`` (commit, versions, CPU of a run folder).
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     (
         "envs/config",
@@ -35,6 +35,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "momba.deploy.extras",
             "momba.envs",
             "momba.networks",
+            "momba.provenance",
             "momba.training.files",
         ),
     ),

@@ -302,9 +302,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 "--tensorboard "
                 "(to train longer or differently, start a new run with --out NEW_DIR)"
             )
+        from momba.training.runs import ensure_runs
+
         dirs = _resume_dirs(args.resume)
-        stored = from_dict(RunFolder(dirs[0]).read_config())
-        results = algorithm(stored.algo).resume_runs(dirs, progress=progress, hooks=hooks)
+        stored = [from_dict(RunFolder(d).read_config()) for d in dirs]
+        ensured = ensure_runs(stored, dirs, reset=False, progress=progress, hooks=hooks)
+        results = [run.result for run in ensured]
     else:
         from momba.envs import num_objectives, validate_env_id
         from momba.evaluation.preferences import check_num_preferences

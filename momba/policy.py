@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -100,16 +101,15 @@ def read_front(run_dir: str | Path, objectives: tuple[str, ...] | None = None) -
     """The last front stored under ``run_dir/fronts`` (a run folder of any algo).
 
     Raises:
-        ValueError: one line, when the folder holds no evaluated front.
+        ValueError: one line, when the folder holds no evaluated front or a damaged one.
     """
     from momba.training.run_folder import RunFolder
 
     folder = RunFolder(run_dir)
-    files = sorted(folder.fronts_dir.glob("step_*.npz"))
-    if not files:
+    steps = folder.front_steps()
+    if not steps:
         raise ValueError(f"{folder.path} holds no evaluated front (no fronts/step_*.npz)")
-    with np.load(files[-1]) as data:
-        a = {k: data[k] for k in data.files}
+    a = folder.read_front(steps[-1])  # a damaged file: a one-line error naming it
     returns = np.asarray(a["returns"], np.float64)
     n, d = returns.shape
     episodes = np.asarray(a.get("episode_returns", returns[:, None, :]), np.float64)
@@ -122,7 +122,7 @@ def read_front(run_dir: str | Path, objectives: tuple[str, ...] | None = None) -
         discounted_returns=a.get("discounted_returns"),
         gamma=float(a["gamma"]) if "gamma" in a else None,
         seed=int(a["seed"]) if "seed" in a else 0,
-        step=int(files[-1].stem.removeprefix("step_")),
+        step=steps[-1],
         objectives=tuple(objectives) if objectives else tuple(f"obj{i}" for i in range(d)),
     )
 
@@ -227,8 +227,20 @@ class Policy:
         return self.act(obs, preference)
 
     def front(self) -> Front:
-        """The last evaluated front of the run (``fronts/step_*.npz``)."""
-        return read_front(self.run_dir, self.objectives)
+        """The last evaluated front of the run (``fronts/step_*.npz``).
+
+        Warns (one line) when that front is of another step than this policy's checkpoint
+        (:attr:`step`): its returns are then not this agent's.
+        """
+        front = read_front(self.run_dir, self.objectives)
+        if front.step != self.step:
+            warnings.warn(
+                f"{self.run_dir}: the latest front is of step {front.step}, but this policy "
+                f"is the checkpoint of step {self.step}; its returns are not this agent's "
+                f"(momba train --resume {self.run_dir} makes them agree)",
+                stacklevel=2,
+            )
+        return front
 
 
 @functools.lru_cache(maxsize=16)

@@ -83,22 +83,33 @@ def test_a_started_run_is_started_for_every_reader(trained_run, tmp_path):
     assert read_run(longer).state == "started" and not read_run(longer).finished
 
 
-def test_without_a_checkpoint_the_metrics_decide(trained_run, tmp_path):
-    # a baseline keeps no checkpoint; a results folder may be copied without them
+def _files(path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()
+    }
+
+
+def test_without_a_checkpoint_a_momba_run_is_not_finished_and_resume_keeps_it(
+    trained_run, tmp_path
+):
+    # a results folder copied without its checkpoint: its agent is not there, so it is not
+    # finished (a baseline, which keeps none, is: see the next test); resuming it would
+    # retrain from step 0 over its results, so it is refused and nothing is touched
     run = _copy(trained_run, tmp_path)
     folder = RunFolder(run)
     folder.checkpoint_path.unlink()
-    rows = folder.read_metrics()
-    assert [r["step"] for r in rows] == [0, 120]
-    assert folder.state() == RunState("finished", 120)
-    assert _readers(run) == ("finished", "finished", "finished")
-    result = resume(run, progress=False)  # finished: read back, nothing is trained
-    assert result.finished and result.rows[-1]["step"] == 120
-    assert result.rows[-1]["cardinality"] == int(rows[-1]["cardinality"])
-    assert not folder.checkpoint_path.exists()
-    folder.write_metrics(rows[:1])  # evaluated at step 0 only
+    assert [r["step"] for r in folder.read_metrics()] == [0, 120]
     assert folder.state() == RunState("started", 0)
     assert _readers(run) == ("started", "started", "started")
+    before = _files(run)
+    with pytest.raises(RunFolderError) as info:
+        resume(run, progress=False)
+    assert str(info.value) == (
+        f"{run} holds evaluations up to step 120 but no checkpoint.npz, and resuming it would "
+        "retrain from step 0 over them; allowed: put its checkpoint.npz and buffer/ back, or "
+        "train afresh with --out NEW_DIR"
+    )
+    assert _files(run) == before
 
 
 def test_a_baseline_folder_finishes_by_its_metrics(tmp_path):

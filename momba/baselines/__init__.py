@@ -17,6 +17,7 @@ Importing this package is cheap: torch and morl-baselines load only when a basel
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -121,38 +122,35 @@ def train_baseline(
     )
     require_extra(config.algo)
     module = importlib.import_module(f"momba.baselines.{config.algo.replace('-', '_')}")
-    existed = out is not None and Path(out).is_dir()  # then empty (check_new)
-    try:
-        return module.train(config, out, progress=progress, options=dict(options or {}))
-    except Exception:
+    # one writer: the session holds the folder's lock (a folder it created is removed again
+    # on release when a failed start emptied it)
+    with contextlib.nullcontext() if out is None else RunFolder(out).lock():
         if out is not None:
-            _remove_failed_start(Path(out), keep_folder=existed)
-        raise
+            RunFolder(out).check_new(config.to_dict())  # again, now that nobody else writes
+        try:
+            return module.train(config, out, progress=progress, options=dict(options or {}))
+        except Exception:
+            if out is not None:
+                _remove_failed_start(Path(out))
+            raise
 
 
-def _remove_failed_start(out: Path, keep_folder: bool) -> None:
+def _remove_failed_start(out: Path) -> None:
     """Delete what a baseline start wrote when it failed before its first evaluation.
 
     Such a folder holds only ``config.json``, ``baseline.log`` and an empty ``fronts/``: it can
     be neither resumed (baselines keep no checkpoint) nor reused (it is not empty). A folder
-    with an evaluated front is kept (its results are real).
+    with an evaluated front is kept (its results are real). The folder itself stays (with
+    its lock file, which the caller holds); the lock removes a folder it created.
 
     Args:
         out: the run folder.
-        keep_folder: the folder existed (empty) before the start: empty it, keep it.
     """
-    import shutil
+    from momba.training.run_folder import RunFolder
 
     if not out.is_dir() or any(out.glob("fronts/step_*.npz")):
         return
-    if not keep_folder:
-        shutil.rmtree(out, ignore_errors=True)
-        return
-    for child in out.iterdir():
-        if child.is_dir() and not child.is_symlink():
-            shutil.rmtree(child, ignore_errors=True)
-        else:
-            child.unlink(missing_ok=True)
+    RunFolder(out).clear()
 
 
 def resume_baseline(run_dir: str | Path) -> TrainResult:

@@ -2,7 +2,7 @@
 
 :func:`add_parser` adds the ``sweep`` subcommand to ``momba``'s subparsers and
 :func:`run` executes it. The exit status is 0 when every trial finished, 1 when
-a trial failed (a summary lists each with its one-line error), 2 for a bad
+a trial failed or diverged (a summary lists each with its one-line error), 2 for a bad
 sweep file or option, 130 on Ctrl-C.
 """
 
@@ -139,9 +139,13 @@ def run(args: argparse.Namespace) -> int:
         f"sweep {sweep.name}: {counts.get('finished', 0)}/{len(result.outcomes)} trials "
         f"finished ({summary or 'none run'}); status in {sweep.root / 'sweep.json'}"
     )
+    diverged = [o for o in result.outcomes if o.status == "diverged"]
+    if diverged:
+        print(f"{len(diverged)} trials diverged (not run again):", file=sys.stderr)
+        for o in diverged:
+            print(f"  {o.trial.id}: {o.error}", file=sys.stderr)
     if result.failed:
         print(f"{len(result.failed)} trials failed:", file=sys.stderr)
         for o in result.failed:
             print(f"  {o.trial.id}: {o.error}", file=sys.stderr)
-        return 1
-    return 0
+    return 1 if result.failed or diverged else 0

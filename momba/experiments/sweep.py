@@ -31,7 +31,6 @@ import datetime
 import json
 import logging
 import os
-import shutil
 import socket
 import threading
 import time
@@ -41,7 +40,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
 
-from momba.config import Config, from_dict
+from momba.config import Config
 from momba.experiments.spec import Sweep, Trial, load_sweep
 
 # momba.training (and so JAX) is imported inside the functions that need it: the
@@ -51,12 +50,10 @@ from momba.experiments.spec import Sweep, Trial, load_sweep
 STATUS_NAME = "sweep.json"
 #: Name of the lock file that keeps two drivers off one results root.
 LOCK_NAME = ".sweep.lock"
-#: Folder of the per-trial lock files in the results root (see :func:`trial_lock`).
-LOCKS_NAME = ".locks"
 #: Folder of the JAX compilation cache in the results root (one subfolder per host).
 CACHE_NAME = ".jax_cache"
 
-DiskState = Literal["new", "started", "finished"]
+DiskState = Literal["new", "started", "finished", "diverged"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,12 +62,14 @@ class TrialState:
 
     Attributes:
         state: ``new`` (no run yet), ``started`` (a run that has not reached its
-            steps) or ``finished``.
+            steps), ``finished`` or ``diverged`` (stopped on a NaN or ±inf; not run again).
         step: the step of the latest checkpoint (0 for a new run or none yet).
+        diverged: the divergence's one-line report (``diverged`` only).
     """
 
     state: DiskState
     step: int = 0
+    diverged: str | None = None
 
 
 @dataclasses.dataclass
@@ -79,14 +78,16 @@ class TrialOutcome:
 
     Attributes:
         trial: the trial.
-        status: ``finished``, ``failed``, ``pending`` (not run: the sweep was
-            interrupted) or ``queued`` (submitted, no result yet).
+        status: ``finished``, ``failed``, ``diverged`` (the run stopped on a NaN or ±inf;
+            its folder keeps the last finite checkpoint and later sweep runs leave it as it
+            is), ``pending`` (not run: the sweep was interrupted) or ``queued`` (submitted,
+            no result yet).
         action: how it got finished: ``skipped`` (already finished on disk),
             ``trained`` (a new folder, from step 0), ``resumed`` (a started folder,
             from its checkpoint, or from step 0 if it had none yet) or ``restarted``
             (a baseline, which keeps no checkpoint, run again); ``None`` before it
             finishes.
-        error: the one-line error of a failed trial.
+        error: the one-line error of a failed trial (a diverged trial's report).
         traceback: the full traceback of a failed trial, where there is one.
         seconds: wall time of the trial's task.
         final: ``step``, ``hv``, ``eum`` and ``wall_s`` (the run's training and
@@ -154,49 +155,33 @@ class SweepResult:
 # ---------------------------------------------------------------------------
 
 
-def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out = {}
-    for key, value in data.items():
-        if isinstance(value, dict):
-            out |= _flat(value, f"{prefix}{key}.")
-        else:
-            out[prefix + key] = value
-    return out
-
-
 def trial_state(trial: Trial) -> TrialState:
     """Look at a trial's folder: is its run new, started or finished?
 
     The answer is the run folder's (:meth:`momba.training.run_folder.RunFolder.state`: a
-    run is finished when its checkpoint says so at the config's step count, or, without a
-    checkpoint, e.g. a baseline's, when ``metrics.csv`` reaches it), once the folder is
-    known to hold this trial's run.
+    momba run is finished when its checkpoint says so at the config's step count, a
+    baseline's, which keeps no checkpoint, when ``metrics.csv`` reaches it), once the folder
+    is known to hold this trial's run (:func:`momba.training.run_folder.config_difference`).
 
     Raises:
         ValueError: one line, when the folder holds a run of another config (the
-            sweep file changed), foreign files, or an unreadable checkpoint.
+            sweep file changed), foreign or damaged files, or an unreadable checkpoint.
     """
-    from momba.training.run_folder import RunFolder
+    from momba.training.run_folder import RunFolder, config_difference
 
     folder = RunFolder(trial.folder)
-    if not folder.config_path.is_file():
-        return TrialState(folder.state(trial.config.steps).state)  # new, or foreign files
-    stored = folder.read_config()
-    try:
-        same = from_dict(stored) == trial.config
-    except ValueError:
-        same = False
-    if not same:
-        mine, theirs = _flat(trial.config.to_dict()), _flat(stored)
-        keys = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
-        diff = ", ".join(f"{k}: {theirs.get(k)!r} there, {mine.get(k)!r} here" for k in keys[:3])
-        more = f" and {len(keys) - 3} more" if len(keys) > 3 else ""
-        raise ValueError(
-            f"{folder.path} holds a run of another config ({diff}{more}); the sweep file "
-            "changed since it ran: restore it, or use another --root"
-        )
+    if folder.config_path.is_file():
+        diff = config_difference(folder.read_config(), trial.config)
+        if diff:
+            shown = list(diff.items())[:3]
+            text = ", ".join(f"{k}: {a!r} there, {b!r} here" for k, (a, b) in shown)
+            more = f" and {len(diff) - 3} more" if len(diff) > 3 else ""
+            raise ValueError(
+                f"{folder.path} holds a run of another config ({text}{more}); the sweep file "
+                "changed since it ran: restore it, or use another --root"
+            )
     state = folder.state(trial.config.steps)
-    return TrialState(state.state, state.step)
+    return TrialState(state.state, state.step, state.diverged)
 
 
 def _final(folder: Path) -> dict[str, float]:
@@ -246,8 +231,9 @@ def run_task(
 
     This is the body of each Ray task; it can also be called directly. It is safe to call
     again after any interruption (a re-run of a task whose worker died enters here again
-    and resumes from the checkpoints). What it does per folder, from what the folder holds
-    (:func:`trial_state`):
+    and resumes from the checkpoints). What it does per folder is the run folder's decision
+    (:func:`momba.training.runs.ensure_runs`, :meth:`~momba.training.run_folder.RunFolder.plan`),
+    once :func:`trial_state` found the folder usable:
 
     - all finished: ``skipped``;
     - any started, for an algorithm that resumes (momba): every folder that holds a run,
@@ -264,9 +250,9 @@ def run_task(
     deleted (the only way a task mixes new and existing runs) is retrained without them,
     and matches the uninterrupted run to ~1e-6, not bit for bit.
 
-    Only one process at a time works on a trial: with ``locks``, the task holds an
-    exclusive lock on each of its trials' files (:func:`trial_lock`, taken in sorted
-    order) from before it looks at the folders until it returns. The kernel drops a lock
+    Only one process at a time works on a trial: with ``locks``, the task holds the writer
+    lock of each of its trials' run folders (:func:`trial_lock`, taken in sorted order)
+    from before it looks at the folders until it returns. The kernel drops a lock
     when its holder dies, so a task that runs while a worker of an earlier, killed session
     still writes the same folders waits until that worker is gone.
 
@@ -288,6 +274,9 @@ def run_task(
     Raises:
         ValueError: one line, when a run fails on bad input (every trial of the task fails).
     """
+    from momba.training.hooks import DivergenceError
+    from momba.training.runs import ensure_runs
+
     t0 = time.perf_counter()
     if exit_with_parent:
         _exit_with_parent()
@@ -303,12 +292,45 @@ def run_task(
                 states[i] = trial_state(trial).state
             except ValueError as e:
                 out[i] = {"error": str(e), "traceback": traceback.format_exc()}
-        if any(state != "finished" for state in states.values()):
+        if any(state not in ("finished", "diverged") for state in states.values()):
             _use_compile_cache(cache_dir)
-        for i, action in _run_algorithm(trials, states).items():
-            out[i] = {"action": action, "final": _final(paths[i])}
+        usable = list(states)
+        try:
+            ensured = [
+                run.action
+                for run in ensure_runs(
+                    [configs[i] for i in usable],
+                    [paths[i] for i in usable],
+                    rerun_diverged=False,
+                    results=False,
+                    wait=True,
+                    progress=False,
+                )
+            ]
+        except DivergenceError:  # a seed of the chunk diverged; its chunk-mates finished
+            done = {"new": "trained", "started": "resumed", "finished": "skipped"}
+            ensured = [done.get(states[i], "diverged") for i in usable]
+        for i, action in zip(usable, ensured, strict=True):
+            out[i] = _task_entry(trials[i], action)
     seconds = time.perf_counter() - t0
     return [{**entry, "seconds": seconds} for entry in out]
+
+
+def _task_entry(trial: Trial, action: str) -> dict[str, Any]:
+    """:func:`run_task`'s entry of a trial it ran (``action``), read back from its folder.
+
+    A folder that is not finished after its run is reported ``diverged`` (its checkpoint
+    records it) or as an error; a damaged file is an error naming it.
+    """
+    try:
+        state = trial_state(trial)
+        if state.state == "diverged":
+            return {"diverged": state.diverged, "final": _final(trial.folder)}
+        if state.state != "finished":
+            return {"error": f"{trial.folder} is {state.state} after its run ({action})"}
+        return {"action": action, "final": _final(trial.folder)}
+    except ValueError as e:
+        return {"error": str(e), "traceback": traceback.format_exc()}
 
 
 def task_id(trials: list[Trial]) -> str:
@@ -320,48 +342,34 @@ def task_id(trials: list[Trial]) -> str:
 
 
 def lock_path(root: str | Path, trial_id: str) -> Path:
-    """The lock file of trial ``trial_id`` under a results root: ``ROOT/.locks/<id>.lock``.
+    """The lock file of trial ``trial_id`` under a results root: its run folder's ``.lock``.
 
-    The locks live outside the trial folders, so that a folder emptied for a fresh run
-    (or a ``seed_<k>`` root checked for foreign files) never holds one.
+    It is the run folder's writer lock (:meth:`momba.training.run_folder.RunFolder.lock`),
+    the one every other writer (``momba train --resume``, ``momba evaluate``) takes too.
     """
-    return Path(root) / LOCKS_NAME / (trial_id.replace("/", "__") + ".lock")
+    from momba.training.files import LOCK_NAME
+
+    return Path(root) / trial_id / LOCK_NAME
 
 
 @contextlib.contextmanager
 def trial_lock(path: str | Path) -> Iterator[None]:
-    """Hold an exclusive ``flock`` on ``path`` (created if missing), waiting for it if held.
+    """Hold the writer lock :func:`lock_path` names, waiting for it if held.
 
-    The lock is the kernel's: it is released when the holding process ends, however it
-    ends (SIGKILL included). It protects one host's processes from each other; on a
-    cluster it needs a shared file system whose locks span hosts (NFSv4, Lustre, ...).
+    The run folder's lock (:func:`momba.training.files.folder_lock` on ``path``'s folder),
+    taken with ``wait=True``: a retried task waits for a dying worker of an earlier session.
     """
-    import fcntl
+    from momba.training.files import folder_lock
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
+    with folder_lock(Path(path).parent, wait=True):
+        yield
 
 
 def trial_locked(path: str | Path) -> bool:
-    """Whether some process holds the lock of :func:`trial_lock` on ``path`` now."""
-    import fcntl
+    """Whether some process holds the lock :func:`lock_path` names now."""
+    from momba.training.files import locked_by
 
-    path = Path(path)
-    if not path.is_file():
-        return False
-    with open(path, "a+") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            return True
-        fcntl.flock(f, fcntl.LOCK_UN)
-        return False
+    return locked_by(Path(path).parent) is not None
 
 
 def _exit_with_parent(period: float = 0.1) -> None:
@@ -388,33 +396,6 @@ def _exit_with_parent(period: float = 0.1) -> None:
 
 
 _WATCHING_PARENT = False
-
-
-def _run_algorithm(trials: list[Trial], states: dict[int, DiskState]) -> dict[int, str]:
-    """Bring the usable trials of one task (``states``: index -> state) to finished runs.
-
-    See :func:`run_task` for what happens to each state. Returns index -> action.
-    """
-    from momba.algorithms import algorithm
-
-    if not states:
-        return {}
-    entry = algorithm(trials[next(iter(states))].config.algo)
-    actions = {i: "skipped" for i, state in states.items() if state == "finished"}
-    existing = [i for i, state in states.items() if state != "new"]
-    if entry.can("resume") and any(states[i] == "started" for i in existing):
-        entry.resume_runs([trials[i].folder for i in existing], progress=False)
-        actions |= {i: "resumed" for i in existing if states[i] == "started"}
-    fresh = [i for i, state in states.items() if i not in actions]
-    for i in fresh:  # new, or a started run that cannot resume: from step 0, emptied
-        if trials[i].folder.exists():
-            shutil.rmtree(trials[i].folder)
-        trials[i].folder.parent.mkdir(parents=True, exist_ok=True)
-    if fresh:
-        config = trials[fresh[0]].config
-        seeds = [trials[i].config.seed for i in fresh]
-        entry.train_runs(config, seeds, [trials[i].folder for i in fresh], progress=False)
-    return actions | {i: "trained" if states[i] == "new" else "restarted" for i in fresh}
 
 
 # ---------------------------------------------------------------------------
@@ -551,14 +532,17 @@ def execute(
         status = _StatusFile(sweep, outcomes)
         pending: set[str] = set()  # ids of the trials not finished on disk
         for o in outcomes:
-            try:
+            try:  # a damaged file fails that trial alone, named in its one-line error
                 state = trial_state(o.trial)
-            except ValueError:  # the trial's task raises (and reports) the same error
-                state = None
-            if state is not None and state.state == "finished":
-                o.status, o.action, o.final = "finished", "skipped", _final(o.trial.folder)
-            else:
-                pending.add(o.trial.id)
+                if state.state == "finished":
+                    o.status, o.action, o.final = "finished", "skipped", _final(o.trial.folder)
+                elif state.state == "diverged":  # never run into the same divergence again
+                    o.status, o.error = "diverged", state.diverged
+                    o.final = _final(o.trial.folder)
+                else:
+                    pending.add(o.trial.id)
+            except ValueError as e:
+                o.status, o.error, o.traceback = "failed", str(e), traceback.format_exc()
         status.write()
         if not pending:
             return SweepResult(sweep, outcomes)
@@ -623,6 +607,9 @@ def execute(
                         if "error" in info:
                             o.status, o.error = "failed", info["error"]
                             o.traceback = info.get("traceback")
+                        elif "diverged" in info:
+                            o.status, o.error = "diverged", info["diverged"]
+                            o.final = info.get("final", {})
                         else:
                             o.status, o.action, o.final = "finished", info["action"], info["final"]
                     bar.update(sum(o.trial.id in pending for o in members))

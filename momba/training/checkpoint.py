@@ -9,10 +9,13 @@ Layout of a run folder's checkpoint (checkpoint format :data:`CHECKPOINT_VERSION
 
 The **state file** holds the agent-state pytree (one array per leaf, keyed by its path) and
 a JSON ``meta`` record: format version, the run's config, loop counters, generator states,
-metrics so far, and the buffer's *layout*: its fill level, write position, the number of
-transitions added so far, and the list of segment files, oldest first, that hold its
-rows. It is written to a temporary file, fsynced and renamed over the old one
-(:func:`momba.training.files.atomic_open`).
+metrics so far, the seeds trained together (``batch_seeds``: resuming with another
+grouping is not bit-identical, and says so), ``diverged`` once the run stopped on a NaN
+or ±inf after it (:func:`mark_diverged`), and the buffer's *layout*: its fill level, write
+position, the number of transitions added so far, and the list of segment files, oldest
+first, that hold its rows. It is written to a temporary file, fsynced and renamed over the
+old one, and the folder fsynced (:func:`momba.training.files.atomic_open`), before the
+clean-up deletes anything.
 
 A **segment** is an uncompressed ``.npz`` of consecutive transitions in the order they were
 added (:meth:`momba.agent.ReplayBuffer.rows`: the five per-row fields, the few final
@@ -52,10 +55,8 @@ the whole buffer as segments and replaces the old file (migration on resume).
 
 from __future__ import annotations
 
-import contextlib
 import io
 import json
-import os
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -64,7 +65,7 @@ from typing import TYPE_CHECKING, Any
 import jax
 import numpy as np
 
-from momba.training.files import atomic_open
+from momba.training.files import atomic_open, fsync_dir, make_dirs, remove_temporaries
 
 if TYPE_CHECKING:
     from momba.agent import ReplayBuffer
@@ -141,6 +142,17 @@ def save_checkpoint(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, A
         return f.tell()
 
 
+def mark_diverged(path: Path, message: str) -> None:
+    """Record in the state file at ``path`` that its run diverged after it (``meta["diverged"]``).
+
+    The arrays and the rest of the meta stay as they are (the checkpoint is the last finite
+    state); the next checkpoint of a resumed run drops the mark. The sweep reads it to report
+    the trial ``diverged`` instead of running it into the same divergence again.
+    """
+    arrays, meta = load_checkpoint(path)
+    save_checkpoint(path, arrays, {**meta, "diverged": message})
+
+
 def load_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read a state file (any of :data:`READABLE_VERSIONS`); the buffer segments stay unread.
 
@@ -212,15 +224,6 @@ def segment_name(save: int, piece: int) -> str:
     return f"segment_{save:06d}_{piece:03d}.npz"
 
 
-def _fsync_dir(path: Path) -> None:
-    with contextlib.suppress(OSError):  # not every platform opens folders
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
 def _live(segments: list[dict[str, Any]], size: int) -> list[dict[str, Any]]:
     """The newest ``segments`` that hold the last ``size`` rows (the others are overwritten)."""
     kept, rows = [], 0
@@ -261,7 +264,7 @@ def write_buffer_segments(
         save, segments, count = int(layout["save"]) + 1, list(layout["segments"]), new
     count = min(count, buffer.size)
     directory = folder / BUFFER_DIR
-    directory.mkdir(parents=True, exist_ok=True)
+    make_dirs(directory)
     positions, written = buffer.positions(count), 0
     for piece, start in enumerate(range(0, count, segment_rows)):
         rows = positions[start : start + segment_rows]
@@ -273,7 +276,7 @@ def write_buffer_segments(
         if fault is not None:
             fault("segment")
     if count:
-        _fsync_dir(directory)  # the renames are durable before the state file names them
+        fsync_dir(directory)  # the renames are durable before the state file names them
     new_layout = {
         **buffer.counters(),
         "capacity": buffer.capacity,
@@ -284,7 +287,13 @@ def write_buffer_segments(
 
 
 def prune_buffer_segments(folder: Path, layout: dict[str, Any] | None) -> None:
-    """Delete the segment files (and leftover temporary files) ``layout`` does not name."""
+    """Delete the segment files ``layout`` does not name and every stale temporary file.
+
+    Temporaries (``*.tmp``, a killed writer's) go from the run folder, ``fronts/`` and
+    ``buffer/``; the caller holds the folder's writer lock, so none is in flight.
+    """
+    for sub in (folder, folder / "fronts"):
+        remove_temporaries(sub)
     directory = folder / BUFFER_DIR
     if not directory.is_dir():
         return

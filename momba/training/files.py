@@ -1,7 +1,15 @@
-"""Atomic file writes: every file of a run folder is written through these.
+"""Atomic file writes and the writer lock: every file of a run folder goes through these.
 
-Data goes to ``NAME.tmp``, is flushed and fsynced, then renamed over ``NAME``,
-so a reader (or a crash) sees either the old file or the new one, never half.
+Data goes to a temporary file beside ``NAME`` (``NAME.<pid>.<random>.tmp``: a name no other
+writer uses), is flushed and fsynced, then renamed over ``NAME`` and the folder fsynced, so a
+reader (or a crash, or a power loss) sees either the old file or the new one, never half.
+A temporary file left by a killed writer is removed by the next checkpoint's clean-up
+(:func:`remove_temporaries`).
+
+One process at a time writes a run folder: :func:`folder_lock` holds an exclusive ``flock``
+on its lock file ``RUN/.lock`` (:data:`LOCK_NAME`) while it writes; a second writer is
+refused at once, in one line naming the folder and the holder's pid (or waits, for a
+sweep's retried task).
 """
 
 from __future__ import annotations
@@ -9,24 +17,62 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import secrets
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 
+#: Name of the lock file in a run folder (:func:`folder_lock`); it exists while held.
+LOCK_NAME = ".lock"
+#: Suffix of every temporary file (:func:`atomic_open`).
+TMP_SUFFIX = ".tmp"
+
+
+class FolderLockedError(ValueError):
+    """A run folder that another process is writing (:func:`folder_lock`)."""
+
+
+def fsync_dir(path: str | Path) -> None:
+    """Make the renames and new entries of folder ``path`` durable (fsync of the folder)."""
+    with contextlib.suppress(OSError):  # not every platform opens folders
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def make_dirs(path: str | Path) -> None:
+    """``mkdir -p path``; each folder it creates is fsynced in its parent (durable)."""
+    missing, folder = [], Path(path)
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    for folder in reversed(missing):
+        folder.mkdir(exist_ok=True)
+        fsync_dir(folder.parent)
+
+
+def temporary_name(path: Path) -> Path:
+    """A temporary name beside ``path`` that no other writer uses: ``NAME.<pid>.<hex>.tmp``."""
+    return path.with_name(f"{path.name}.{os.getpid()}.{secrets.token_hex(4)}{TMP_SUFFIX}")
+
 
 @contextlib.contextmanager
 def atomic_open(path: str | Path) -> Iterator[BinaryIO]:
     """Open ``path`` for binary writing; it appears under its name only on success."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = temporary_name(path)
     try:
         with open(tmp, "wb") as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        fsync_dir(path.parent)  # the rename itself survives a power loss
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -42,3 +88,126 @@ def atomic_savez(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write(path, buf.getvalue())
+
+
+def remove_temporaries(folder: str | Path) -> None:
+    """Delete the temporary files (``*.tmp``) directly in ``folder``: a killed writer's.
+
+    Call it only while holding the folder's lock (:func:`folder_lock`): then no other
+    writer has a temporary file in flight.
+    """
+    folder = Path(folder)
+    if folder.is_dir():
+        for path in folder.glob(f"*{TMP_SUFFIX}"):
+            path.unlink(missing_ok=True)
+
+
+# ----------------------------------------------------------------------- lock
+#: The folders this process holds locked: absolute path -> times entered (re-entrant).
+_HELD: dict[str, int] = {}
+_HELD_GUARD = threading.Lock()
+
+
+def _holder(f) -> str:
+    """The pid written in an open lock file, or ``unknown``."""
+    with contextlib.suppress(OSError, ValueError):
+        f.seek(0)
+        text = f.read().strip()
+        if text.isdigit():
+            return text
+    return "unknown"
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | Path, *, wait: bool = False) -> Iterator[None]:
+    """Hold the writer lock of run folder ``folder`` (an exclusive ``flock`` on ``RUN/.lock``).
+
+    The folder is created if missing (and removed again on release if it is still empty).
+    The lock is re-entrant within one process (the sweep's task holds it while the trainer
+    it calls takes it again). The kernel drops it when the holder dies, however it dies
+    (SIGKILL included). It protects one host's processes from each other; on a cluster it
+    needs a shared file system whose locks span hosts (NFSv4, Lustre, ...). The lock file
+    holds the holder's pid and is deleted on release; a waiter that got the lock of a deleted
+    file tries again on the new one.
+
+    Args:
+        folder: the run folder.
+        wait: wait until the holder releases it (a sweep's retried task waits for a dying
+            worker of an earlier session); ``False`` refuses at once.
+
+    Raises:
+        FolderLockedError: one line naming the folder and the holder's pid (``wait=False``).
+    """
+    import fcntl
+
+    folder = Path(os.path.abspath(folder))
+    key = str(folder)
+    with _HELD_GUARD:
+        if key in _HELD:
+            _HELD[key] += 1
+            held = True
+        else:
+            held = False
+    if held:
+        try:
+            yield
+        finally:
+            with _HELD_GUARD:
+                _HELD[key] -= 1
+        return
+    path = folder / LOCK_NAME
+    created = not folder.exists()
+    while True:
+        make_dirs(folder)
+        f = open(path, "a+")  # noqa: SIM115 (closed on release)
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except OSError:
+            pid = _holder(f)
+            f.close()
+            raise FolderLockedError(
+                f"{folder} is being written by another momba process (pid {pid}); allowed: "
+                "one writer per run folder (wait for it to end, or stop it)"
+            ) from None
+        try:
+            same = os.fstat(f.fileno()).st_ino == os.stat(path).st_ino
+        except OSError:  # the holder before us deleted the file on release
+            same = False
+        if same:
+            break
+        f.close()
+    try:
+        f.seek(0)
+        f.truncate()
+        f.write(f"{os.getpid()}\n")
+        f.flush()
+        with _HELD_GUARD:
+            _HELD[key] = 1
+        yield
+    finally:
+        with _HELD_GUARD:
+            _HELD.pop(key, None)
+        with contextlib.suppress(OSError):
+            path.unlink()
+        if created:
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # a failed start leaves no empty folder behind
+        f.close()
+
+
+def locked_by(folder: str | Path) -> str | None:
+    """The pid (as text, or ``unknown``) of the process holding ``folder``'s lock, or ``None``."""
+    import fcntl
+
+    path = Path(folder) / LOCK_NAME
+    try:
+        f = open(path)  # noqa: SIM115
+    except OSError:
+        return None
+    with f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return _holder(f)
+        fcntl.flock(f, fcntl.LOCK_UN)
+        return None

@@ -7,9 +7,9 @@ model). The trainer's default hooks, in the order it calls them:
 1. :class:`SigtermAsInterrupt`: SIGTERM interrupts the run like Ctrl-C;
 2. :class:`Checkpoints`: a checkpoint at the first episode boundary after every
    ``checkpoint_every`` steps of a seed, and at its end;
-3. :class:`DivergenceGuard`: a seed whose actions, rewards, observations, losses or parameters
-   become NaN or infinite stops (the others go on), and the run then raises
-   :class:`DivergenceError`;
+3. :class:`DivergenceGuard`: a seed whose actions, rewards, observations (at reset too),
+   losses or state (every float leaf, checked before each checkpoint) become NaN or infinite
+   stops (the others go on), and the run then raises :class:`DivergenceError`;
 4. :class:`Diagnostics`: the last update's metrics on the host every
    :data:`DIAGNOSTICS_EVERY` steps and at each evaluation, and a once-per-run warning when
    the critic's target saturates;
@@ -38,7 +38,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from momba.agent import Agent
-from momba.agent.agent import nonfinite_code, nonfinite_names
+from momba.agent.agent import nonfinite_names
 from momba.training.run_folder import TRAIN_COLUMNS
 
 if TYPE_CHECKING:
@@ -100,6 +100,9 @@ class Hook:
     def on_episode_start(self, trainer: Trainer, seeds: list[int]) -> None:
         """At the episode boundary of ``seeds``, before their envs reset."""
 
+    def on_reset(self, trainer: Trainer, seeds: list[int], obs: np.ndarray) -> None:
+        """After the envs of ``seeds`` reset: ``obs[i]`` is seed ``i``'s first observation."""
+
     def on_actions(self, trainer: Trainer, tick: Tick) -> None:
         """After the agent chose ``tick.actions``, before the envs step."""
 
@@ -151,24 +154,62 @@ class SigtermAsInterrupt(Hook):
             self._previous = None
 
 
+#: Where each field of the agent state gets its values from, for the guard's messages.
+STATE_ORIGINS = {
+    "actor": "model parameters, from the updates",
+    "critic": "model parameters, from the updates",
+    "target_critic": "model parameters, from the updates",
+    "log_alpha": "model parameters, from the updates",
+    "actor_opt": "optimiser moments, from the gradients",
+    "critic_opt": "optimiser moments, from the gradients",
+    "alpha_opt": "optimiser moments, from the gradients",
+    "obs_stats": "observation statistics, from the observations",
+    "reward_stats": "reward statistics, from the rewards",
+}
+
+
+def state_leaf_names(state: Any) -> list[str]:
+    """Names of the floating-point leaves of an agent state, in :func:`_state_guard`'s order.
+
+    Each is the leaf's path and where its values come from, e.g.
+    ``critic_opt[0].nu['params']['w'] (optimiser moments, from the gradients)``.
+    """
+    names = []
+    for path, leaf in jax.tree_util.tree_flatten_with_path(state)[0]:
+        if jnp.issubdtype(jnp.result_type(leaf), jnp.floating):
+            field = getattr(path[0], "name", str(path[0]))
+            origin = STATE_ORIGINS.get(field, "the agent state")
+            names.append(f"{jax.tree_util.keystr(path).lstrip('.')} ({origin})")
+    return names
+
+
 @functools.lru_cache(maxsize=16)
 def _state_guard(agent: Agent):
-    """Jitted ``nonfinite`` codes ``(N,)`` of a stacked state's α, critics and actor."""
+    """Jitted ``(N, L)`` finiteness of each of the ``L`` float leaves of a stacked state.
+
+    Every floating-point leaf of what a checkpoint saves: parameters, target critic, α,
+    optimiser moments and the observation/reward statistics.
+    """
 
     def one(state):
-        zero = jnp.zeros((), jnp.float32)
-        return nonfinite_code(zero, zero, jnp.exp(state.log_alpha), state.critic, state.actor)
+        leaves = jax.tree_util.tree_leaves(state)
+        return jnp.stack(
+            [jnp.all(jnp.isfinite(x)) for x in leaves if jnp.issubdtype(x.dtype, jnp.floating)]
+        )
 
     return jax.jit(jax.vmap(one))
 
 
 class DivergenceGuard(Hook):
-    """Stops a seed whose actions, rewards, observations, losses or parameters are non-finite.
+    """Stops a seed whose actions, rewards, observations, losses or state are non-finite.
 
-    The host arrays are checked every step; the update's ``nonfinite`` code whenever its
-    metrics are read (:class:`Diagnostics`' points); the parameters and α before every
-    checkpoint (:meth:`finite`). The other seeds go on; at the end the run raises
-    :class:`DivergenceError` with one line per diverged seed.
+    The host arrays are checked every step (reset observations included); the update's
+    ``nonfinite`` code whenever its metrics are read (:class:`Diagnostics`' points); every
+    floating-point leaf of the agent state before every checkpoint (:meth:`finite`: target
+    critic, optimiser moments and statistics included), so a non-finite state is never
+    saved. A stopped seed's divergence is recorded in its checkpoint's meta (``diverged``,
+    :func:`momba.training.checkpoint.mark_diverged`). The other seeds go on; at the end the
+    run raises :class:`DivergenceError` with one line per diverged seed.
     """
 
     def stop(self, trainer: Trainer, i: int, step: int, what: str) -> None:
@@ -184,6 +225,10 @@ class DivergenceGuard(Hook):
             f"seed {s.config.seed} diverged at step {step}: non-finite {what}{where}; fix the "
             "cause (e.g. a smaller learning rate, or the env), then start afresh or --resume"
         )
+        if s.folder is not None and s.checkpoint_step is not None:
+            from momba.training.checkpoint import mark_diverged
+
+            mark_diverged(s.folder.checkpoint_path, s.diverged)
         if trainer.num_seeds > 1:
             tqdm.write(s.diverged, file=sys.stderr)
 
@@ -192,31 +237,48 @@ class DivergenceGuard(Hook):
             finite = np.isfinite(values.reshape(len(values), -1)).all(axis=1)
             for i in np.flatnonzero(tick.active & ~finite):
                 if trainer.seeds[i].diverged is None:
-                    self.stop(trainer, i, int(tick.steps[i]) + 1, what.replace("_", " "))
+                    self.stop(trainer, i, int(tick.steps[i]) + 1, what)
+
+    def on_reset(self, trainer: Trainer, seeds: list[int], obs: np.ndarray) -> None:  # noqa: D102
+        for i in seeds:
+            if trainer.seeds[i].diverged is None and not np.isfinite(obs[i]).all():
+                what = "observation at reset (from the env's reset)"
+                self.stop(trainer, i, trainer.seeds[i].step, what)
 
     def on_actions(self, trainer: Trainer, tick: Tick) -> None:  # noqa: D102
-        self._host(trainer, tick, action_sent_to_the_env=tick.actions)
+        self._host(trainer, tick, **{"action sent to the env (from the actor)": tick.actions})
 
     def on_transition(self, trainer: Trainer, tick: Tick) -> None:  # noqa: D102
-        self._host(trainer, tick, reward=tick.rewards, observation=tick.next_obs)
+        self._host(
+            trainer,
+            tick,
+            **{"reward (from the env)": tick.rewards, "observation (from the env)": tick.next_obs},
+        )
 
     def on_step(self, trainer: Trainer, tick: Tick) -> None:  # noqa: D102
         for i in np.flatnonzero(tick.read):
             if code := int(tick.metrics["nonfinite"][i]):
-                self.stop(trainer, i, trainer.seeds[i].step, ", ".join(nonfinite_names(code)))
+                what = ", ".join(nonfinite_names(code)) + " (from the update)"
+                self.stop(trainer, i, trainer.seeds[i].step, what)
 
     def finite(self, trainer: Trainer, indices: list[int]) -> list[int]:
-        """Stop those of ``indices`` whose α or parameters are non-finite; return the others.
+        """Stop those of ``indices`` whose state holds a NaN or ±inf; return the others.
 
-        One jitted check of the stacked state, and none before learning starts.
+        One jitted check of every floating-point leaf of the stacked state
+        (:func:`_state_guard`), whatever the step (before learning starts too); the message
+        names the first non-finite leaf and where its values come from.
         """
         seeds = trainer.seeds
-        if not indices or not any(s.step >= trainer.config.learning_starts for s in seeds):
+        if not indices:
             return indices
-        codes = np.asarray(_state_guard(trainer.agent)(trainer.state))
+        finite = np.asarray(_state_guard(trainer.agent)(trainer.state))
+        names = None
         for i in indices:
-            if codes[i]:
-                self.stop(trainer, i, seeds[i].step, ", ".join(nonfinite_names(codes[i])))
+            if not finite[i].all():
+                names = names or state_leaf_names(trainer.template)
+                bad = [names[k] for k in np.flatnonzero(~finite[i])]
+                more = f" and {len(bad) - 1} more leaves" if len(bad) > 1 else ""
+                self.stop(trainer, i, seeds[i].step, f"{bad[0]}{more}")
         return [i for i in indices if seeds[i].diverged is None]
 
     def on_end(self, trainer: Trainer) -> None:  # noqa: D102
@@ -228,7 +290,8 @@ class Checkpoints(Hook):
     """Checkpoints every seed at its episode boundaries and at its end (:meth:`Trainer.save`).
 
     A seed's checkpoint is due at the first episode boundary after every multiple of
-    ``checkpoint_every`` steps; resuming from it replays the remainder exactly. Only a state
+    ``checkpoint_every`` steps, and a run that starts from step 0 checkpoints its initial
+    state first; resuming from any of them replays the remainder exactly. Only a state
     the ``guard`` finds finite is written. A seed that was finished when the run started
     keeps its checkpoint as it is.
 
@@ -253,6 +316,16 @@ class Checkpoints(Hook):
         for i in range(trainer.num_seeds):
             self._schedule(trainer, i)
         self._was_finished = [s.step >= trainer.config.steps for s in trainer.seeds]
+        # a run starting from step 0 checkpoints its initial state first: so a folder never
+        # holds evaluations past step 0 without a checkpoint to resume them from, even when
+        # the run is killed before its first scheduled checkpoint (steps < checkpoint_every)
+        fresh = [
+            i
+            for i, s in enumerate(trainer.seeds)
+            if s.folder is not None and s.step == 0 and s.checkpoint_step is None
+        ]
+        for i in self._finite(trainer, fresh):
+            trainer.save(i)
 
     def on_episode_start(self, trainer: Trainer, seeds: list[int]) -> None:  # noqa: D102
         due = [i for i in seeds if trainer.seeds[i].step >= self._next[i]]

@@ -19,12 +19,14 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
+from tqdm.auto import tqdm
 
 from momba.agent import Agent, ReplayBuffer, compiled, compiled_seeds, seed_slice, stack_states
 from momba.algorithms import algorithm
@@ -56,7 +58,7 @@ from momba.training.hooks import (
 )
 from momba.training.recorder import Clock, EvaluationRecorder
 from momba.training.result import TrainResult, finished_result
-from momba.training.run_folder import RunFolder, seed_folders
+from momba.training.run_folder import RunFolder, config_difference, lock_all, seed_folders
 from momba.training.shapes import env_dims
 
 __all__ = [
@@ -244,6 +246,7 @@ class Trainer:
             "saturation_warned": s.saturation_warned,
             "host_rng": s.rng.bit_generator.state,
             "finished": s.step >= s.config.steps,
+            "batch_seeds": [t.config.seed for t in self.seeds],  # trained together, in order
         }
         written = write_checkpoint(
             s.folder.path,
@@ -264,7 +267,7 @@ class Trainer:
         """
         s = self.seeds[i]
         path = s.folder.checkpoint_path
-        if read_checkpoint_meta(path).get("config") != s.config.to_dict():
+        if config_difference(read_checkpoint_meta(path).get("config"), s.config):
             raise ValueError(f"checkpoint {path} belongs to another run (its config differs)")
         arrays, meta = read_checkpoint(s.folder.path, s.buffer)
         restored = unflatten_state(self.template, arrays, str(path))
@@ -276,8 +279,18 @@ class Trainer:
         s.checkpoint_step = s.step
         s.rows, s.last_train = list(meta["rows"]), dict(meta["last_train"])
         s.saturation_warned = bool(meta.get("saturation_warned", False))
+        batch, seeds = meta.get("batch_seeds"), [t.config.seed for t in self.seeds]
+        if batch is not None and list(batch) != seeds:
+            tqdm.write(
+                f"warning: {s.folder.path} trained with seeds {list(batch)} together and now "
+                f"resumes with seeds {seeds}, so its results will not be bit-identical to an "
+                "uninterrupted run (a batched update rounds differently)",
+                file=sys.stderr,
+            )
         self.wall_s = max(self.wall_s, float(meta["wall_s"]))  # the joint clock
-        s.folder.write_metrics(s.rows)  # drop rows written after the checkpoint
+        # drop the fronts and metrics rows written after the checkpoint, together: `pick`
+        # (the latest front) and `play` (the checkpoint's agent) then see the same step
+        s.folder.drop_after(s.step, s.rows)
 
     def _wall(self) -> float:
         return self.clock.wall_s()  # the joint clock: self.wall_s before this session
@@ -324,6 +337,7 @@ class Trainer:
         self._call("on_episode_start", indices)
         reset_seeds = [int(self.seeds[i].rng.integers(2**31)) for i in indices]
         obs = self.env.reset(reset_seeds, indices)
+        self._call("on_reset", indices, obs)
         for i in indices:
             s = self.seeds[i]
             s.obs = obs[i]
@@ -484,11 +498,15 @@ def train_seeds(
     for c, out in zip(configs, outs, strict=False):
         if out is not None:
             RunFolder(out).check_new(c.validate().to_dict())
-    trainer = Trainer(configs, outs, progress, hooks)
-    for s in trainer.seeds:
-        if s.folder is not None:
-            s.folder.create(s.config.to_dict(), __version__)
-    return trainer.run()
+    with lock_all([out for out in outs if out is not None]):
+        for c, out in zip(configs, outs, strict=False):  # again, now that nobody else writes
+            if out is not None:
+                RunFolder(out).check_new(c.to_dict())
+        trainer = Trainer(configs, outs, progress, hooks)
+        for s in trainer.seeds:
+            if s.folder is not None:
+                s.folder.create(s.config.to_dict(), __version__)
+        return trainer.run()
 
 
 def resume(
@@ -509,6 +527,14 @@ def resume_seeds(
     Every folder and checkpoint is checked (config and checkpoint metadata only) before
     any environment is built or anything compiles.
     """
+    with lock_all(run_dirs):
+        return _resume_locked(run_dirs, progress, hooks)
+
+
+def _resume_locked(
+    run_dirs: list[str | Path], progress: bool, hooks: Sequence[Hook]
+) -> list[TrainResult]:
+    """:func:`resume_seeds` once it holds every folder's writer lock."""
     folders = [RunFolder(d) for d in run_dirs]
     configs = [from_dict(f.read_config()) for f in folders]
     for folder, config in zip(folders, configs, strict=True):
@@ -520,7 +546,7 @@ def resume_seeds(
         for f in folders
     ]
     for folder, config, meta in zip(folders, configs, metas, strict=True):
-        if meta is not None and meta.get("config") != config.to_dict():
+        if meta is not None and config_difference(meta.get("config"), config):
             raise ValueError(
                 f"checkpoint {folder.checkpoint_path} belongs to another run (its config differs "
                 f"from {folder.config_path})"
@@ -529,6 +555,9 @@ def resume_seeds(
         # finished: nothing to train, nothing to rewrite (a partly finished multi-seed run
         # goes through the Trainer, whose finished seeds neither step nor save)
         return [finished_result(*args) for args in zip(folders, configs, metas, strict=True)]
+    for folder, meta in zip(folders, metas, strict=True):
+        if meta is None:
+            folder.check_restartable()  # never retrain over evaluations without their agent
     trainer = Trainer(configs, [f.path for f in folders], progress, hooks)
     for i, folder in enumerate(folders):
         if folder.checkpoint_path.exists():

@@ -32,6 +32,16 @@ def evaluate_checkpoint(
         The checkpoint's step and the front's metrics, as written to
         ``evaluations/step_<N>-p<P>-e<E>-s<S>.json`` (its raw front beside it, ``.npz``).
     """
+    from momba.training.run_folder import RunFolder
+
+    with RunFolder(run_dir).lock():  # one writer: evaluations/ is this run folder's
+        return _evaluate(run_dir, eval_prefs, eval_episodes, seed, progress)
+
+
+def _evaluate(
+    run_dir: str | Path, eval_prefs: int, eval_episodes: int, seed: int, progress: bool
+) -> dict[str, Any]:
+    """:func:`evaluate_checkpoint` once it holds the folder's writer lock."""
     import numpy as np
 
     from momba.agent import compiled

@@ -24,18 +24,28 @@ or Ctrl-C never leaves a half-written file and never loses finished results.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
 import json
+import shutil
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
 from momba.algorithms import can, refusal
-from momba.training.checkpoint import CHECKPOINT_NAME, FORMAT_VERSION, read_checkpoint_meta
-from momba.training.files import atomic_savez, atomic_write
+from momba.config import Config, from_dict
+from momba.training.checkpoint import (
+    _READ_ERRORS,
+    CHECKPOINT_NAME,
+    FORMAT_VERSION,
+    _corrupt_reason,
+    read_checkpoint_meta,
+)
+from momba.training.files import LOCK_NAME, atomic_savez, atomic_write, folder_lock, make_dirs
 
 #: Folder of a run folder that holds its re-evaluations (``momba evaluate``).
 EVALUATIONS_NAME = "evaluations"
@@ -85,7 +95,9 @@ class RunFolderError(ValueError):
 
 
 #: What a run folder holds: no run yet, a run short of its steps, or a finished run.
-RunStateName = Literal["new", "started", "finished"]
+RunStateName = Literal["new", "started", "finished", "diverged"]
+#: What to do with a run folder (:meth:`RunFolder.plan`).
+RunPlan = Literal["train", "resume", "skip", "reset", "diverged"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,14 +105,17 @@ class RunState:
     """What a run folder holds (:meth:`RunFolder.state`).
 
     Attributes:
-        state: ``new`` (no run yet), ``started`` (a run that has not reached its steps)
-            or ``finished``.
+        state: ``new`` (no run yet), ``started`` (a run that has not reached its steps),
+            ``finished``, or ``diverged`` (a started run that stopped on a NaN or ±inf:
+            its checkpoint, the last finite state, records it).
         step: the step of the latest checkpoint; for a run without a checkpoint, the step
             of its last evaluation when it is finished, else 0.
+        diverged: the divergence's one-line report (``diverged`` only).
     """
 
     state: RunStateName
     step: int = 0
+    diverged: str | None = None
 
 
 def seed_folder(root: str | Path, seed: int) -> Path:
@@ -158,6 +173,47 @@ def check_seed_root(root: str | Path) -> Path:
     return root
 
 
+def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out |= _flat(value, f"{prefix}{key}.")
+        else:
+            out[prefix + key] = value
+    return out
+
+
+def config_difference(stored: Any, config: Config) -> dict[str, tuple[Any, Any]]:
+    """How a stored config dict differs from ``config``: ``{field: (stored, config)}``.
+
+    The one config equality of run folders (``config.json``, a checkpoint's meta, a sweep's
+    trial): ``from_dict(stored) == config``. So a config stored by an older momba, which
+    lacks a field added since with a default, is still the same run. A stored dict that
+    ``from_dict`` refuses (a field this momba does not know) differs in that field.
+
+    Returns:
+        The differing dotted fields (empty: the same run).
+    """
+    mine = _flat(config.to_dict())
+    if not isinstance(stored, dict):
+        return {"config": (stored, config.to_dict())}
+    try:
+        theirs = _flat(from_dict(stored).to_dict())
+    except (ValueError, TypeError, AttributeError):
+        theirs = _flat(stored)
+    keys = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
+    return {k: (theirs.get(k), mine.get(k)) for k in keys}
+
+
+@contextlib.contextmanager
+def lock_all(folders: Any, *, wait: bool = False) -> Iterator[None]:
+    """Hold the writer lock (:meth:`RunFolder.lock`) of every folder, taken in sorted order."""
+    with contextlib.ExitStack() as held:
+        for path in sorted({str(Path(f).absolute()) for f in folders}):
+            held.enter_context(RunFolder(path).lock(wait=wait))
+        yield
+
+
 class RunFolder:
     """Reads and writes one run folder.
 
@@ -167,6 +223,40 @@ class RunFolder:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
+
+    # -------------------------------------------------------------------- lock
+    @contextlib.contextmanager
+    def lock(self, *, wait: bool = False) -> Iterator[RunFolder]:
+        """Hold this folder's writer lock (:func:`momba.training.files.folder_lock`).
+
+        Every command that writes a run folder holds it (``train``, ``--resume``,
+        ``evaluate``, a baseline's session, a sweep's task), so a second writer is refused
+        at once with one line naming the folder and the holder's pid.
+
+        Args:
+            wait: wait for the holder instead (a sweep's retried task).
+
+        Raises:
+            momba.training.files.FolderLockedError: one line, when another process holds it.
+        """
+        with folder_lock(self.path, wait=wait):
+            yield self
+
+    def clear(self) -> None:
+        """Delete everything in the folder but its lock file (a baseline run started again).
+
+        Call it while holding :meth:`lock`: the lock file stays, so no other writer can
+        take the folder in between.
+        """
+        if not self.path.is_dir():
+            return
+        for path in self.path.iterdir():
+            if path.name == LOCK_NAME:
+                continue
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
 
     @property
     def config_path(self) -> Path:  # noqa: D102
@@ -223,7 +313,7 @@ class RunFolder:
             The path of the ``.npz``.
         """
         stem = self.evaluation_stem(step, prefs, episodes, seed)
-        self.evaluations_dir.mkdir(exist_ok=True)
+        make_dirs(self.evaluations_dir)
         atomic_savez(stem.with_name(stem.name + ".npz"), arrays)
         atomic_write(stem.with_name(stem.name + ".json"), json.dumps(record).encode())
         return stem.with_name(stem.name + ".npz")
@@ -246,7 +336,7 @@ class RunFolder:
             if key in record:
                 raise ValueError(f"extra config.json key {key!r} is reserved; allowed: other keys")
             record[key] = value
-        self.fronts_dir.mkdir(parents=True, exist_ok=True)
+        make_dirs(self.fronts_dir)  # each new folder fsynced in its parent
         atomic_write(self.config_path, json.dumps(record, indent=2, sort_keys=True).encode())
 
     def check_new(self, config_dict: dict[str, Any] | None = None) -> None:
@@ -262,7 +352,7 @@ class RunFolder:
         """
         if self.path.exists() and not self.path.is_dir():
             raise RunFolderError(f"--out {self.path} is a file; allowed: a new or empty folder")
-        if not self.path.is_dir() or not any(self.path.iterdir()):
+        if not self.path.is_dir() or not any(p.name != LOCK_NAME for p in self.path.iterdir()):
             return
         allowed = "allowed: a new or empty folder"
         if not self.config_path.exists():
@@ -274,8 +364,8 @@ class RunFolder:
         algo = old.get("algo", "momba") if isinstance(old, dict) else "momba"
         if not can(algo, "resume"):
             raise RunFolderError(refusal(algo, "reuse", self.path))
-        if config_dict is not None and isinstance(old, dict) and old != config_dict:
-            diff = sorted(k for k in {*old, *config_dict} if old.get(k) != config_dict.get(k))
+        diff = [] if config_dict is None else config_difference(old, from_dict(config_dict))
+        if diff:
             raise RunFolderError(
                 f"--out {self.path} already holds a momba run of another config (it differs in "
                 f"{', '.join(diff)}); {allowed}"
@@ -301,25 +391,31 @@ class RunFolder:
                 f"{self.path} was written with run-folder format {fmt!r}; this momba reads "
                 f"format {FORMAT_VERSION}"
             )
+        if not isinstance(record.get("config"), dict):
+            raise RunFolderError(
+                f'{self.config_path} is damaged: it has no "config" record; allowed: the '
+                "config.json momba train wrote"
+            )
         return record["config"]
 
     # ------------------------------------------------------------------- state
     def state(self, steps: int | None = None) -> RunState:
         """Whether this folder holds no run yet, a started run or a finished one.
 
-        A run is *finished* when its checkpoint says ``finished`` at ``steps`` (the trainer
-        writes that checkpoint last); a run without a checkpoint (a baseline, which keeps
-        none, or a results folder copied without its checkpoints) when its last
-        evaluation in ``metrics.csv`` is at ``steps``. Anything else with a ``config.json``
-        is *started*; a folder that is absent or holds only temporaries and empty folders
-        is *new*. Only the checkpoint's meta record is read, never its arrays.
+        A run of an algorithm that resumes (momba) is *finished* only when its checkpoint
+        says ``finished`` at ``steps`` (the trainer writes that checkpoint last): without it
+        the trained agent is not in the folder, whatever ``metrics.csv`` holds. A run of an
+        algorithm that keeps no checkpoint (a baseline) is finished when its last evaluation
+        in ``metrics.csv`` is at ``steps``. Anything else with a ``config.json`` is
+        *started*; a folder that is absent or holds only temporaries, its lock file and
+        empty folders is *new*. Only the checkpoint's meta record is read, never its arrays.
 
         Args:
             steps: the run's step budget; ``None`` reads it from ``config.json``.
 
         Raises:
             RunFolderError: one line, for a folder that holds files but no ``config.json``,
-                or a foreign ``config.json``.
+                a foreign ``config.json`` or a damaged ``metrics.csv``.
             momba.training.checkpoint.CheckpointError: one line, for an unreadable checkpoint.
         """
         if not self.config_path.is_file():
@@ -330,18 +426,56 @@ class RunFolder:
                     "momba run folder or an absent/empty folder (move it away to run this trial)"
                 )
             return RunState("new")
+        config = self.read_config()
         if steps is None:
-            steps = int(self.read_config().get("steps", 0))
+            steps = int(config.get("steps", 0))
         if self.checkpoint_path.is_file():
             meta = read_checkpoint_meta(self.checkpoint_path)
             step = int(meta.get("step", 0))
             if meta.get("finished") and step >= steps:
                 return RunState("finished", step)
+            if meta.get("diverged"):
+                return RunState("diverged", step, str(meta["diverged"]))
             return RunState("started", step)
+        if can(str(config.get("algo", "momba")), "resume"):
+            return RunState("started")  # no agent on disk: never finished by its metrics
         evaluated = [r["step"] for r in self.read_metrics() if np.isfinite(r.get("step", np.nan))]
         if evaluated and max(evaluated) >= steps:
             return RunState("finished", int(max(evaluated)))
         return RunState("started")
+
+    def plan(self, config: Config, *, rerun_diverged: bool = True) -> RunPlan:
+        """What to do with this folder to get a finished run of ``config``: the one decision.
+
+        ``train`` a new folder, ``resume`` a started run from its checkpoint (or from step 0
+        when it has none yet), ``skip`` a finished one, ``reset`` a started run of an
+        algorithm that keeps no checkpoint (a baseline: trained again from step 0 in the
+        emptied folder). :func:`momba.training.runs.ensure_runs` carries it out, for the
+        CLI's ``--resume`` and the sweep alike. A run that diverged is resumed from its last
+        finite checkpoint (``--resume``, once the cause is fixed), or, with
+        ``rerun_diverged=False`` (the sweep), left as it is: ``diverged``.
+
+        Raises:
+            RunFolderError: one line, when the folder holds a run of another config
+                (:func:`config_difference`), foreign files or a damaged file.
+            momba.training.checkpoint.CheckpointError: one line, for an unreadable checkpoint.
+        """
+        if self.config_path.is_file():
+            diff = config_difference(self.read_config(), config)
+            if diff:
+                shown = ", ".join(f"{k}: {a!r} there, {b!r} here" for k, (a, b) in diff.items())
+                raise RunFolderError(
+                    f"{self.path} holds a run of another config ({shown}); allowed: a folder "
+                    "of this config, or a new one"
+                )
+        state = self.state(config.steps).state
+        if state == "new":
+            return "train"
+        if state == "finished":
+            return "skip"
+        if state == "diverged" and not rerun_diverged:
+            return "diverged"
+        return "resume" if can(config.algo, "resume") else "reset"
 
     def _leftovers(self) -> list[Path]:
         """Files here other than temporaries and empty folders (of a folder without a run)."""
@@ -350,7 +484,7 @@ class RunFolder:
         return [
             p
             for p in self.path.rglob("*")
-            if not (p.is_dir() or p.name.endswith(".tmp") or p.name == "config.json")
+            if not (p.is_dir() or p.name.endswith(".tmp") or p.name in ("config.json", LOCK_NAME))
         ]
 
     # ----------------------------------------------------------------- results
@@ -364,30 +498,105 @@ class RunFolder:
         atomic_write(self.metrics_path, buf.getvalue().encode())
 
     def read_metrics(self) -> list[dict[str, float]]:
-        """Rows of ``metrics.csv`` as floats (empty cells become NaN)."""
-        if not self.metrics_path.is_file():
+        """Rows of ``metrics.csv`` as floats (empty cells become NaN).
+
+        Raises:
+            RunFolderError: one line naming the file and the line, for a row with another
+                number of fields than the header or a cell that is not a number.
+        """
+        path = self.metrics_path
+        if not path.is_file():
             return []
-        with open(self.metrics_path, newline="") as f:
-            return [
-                {k: float(v) if v != "" else float("nan") for k, v in row.items()}
-                for row in csv.DictReader(f)
-            ]
+        try:
+            with open(path, newline="") as f:
+                lines = list(csv.reader(f))
+        except (OSError, UnicodeDecodeError, csv.Error) as e:
+            raise RunFolderError(f"{path} is unreadable ({e})") from None
+        if not lines:
+            return []
+        header, rows = lines[0], []
+        for number, cells in enumerate(lines[1:], start=2):
+            if not cells:
+                continue
+            if len(cells) != len(header):
+                raise RunFolderError(
+                    f"{path} is damaged: line {number} has {len(cells)} fields, its header "
+                    f"{len(header)}"
+                )
+            row = {}
+            for key, cell in zip(header, cells, strict=True):
+                try:
+                    row[key] = float(cell) if cell != "" else float("nan")
+                except ValueError:
+                    raise RunFolderError(
+                        f"{path} is damaged: line {number} has {cell!r} in column {key}; "
+                        "allowed: a number or an empty cell"
+                    ) from None
+            rows.append(row)
+        return rows
+
+    def front_steps(self) -> list[int]:
+        """The steps of the stored fronts (``fronts/step_<N>.npz``), increasing."""
+        steps = []
+        for path in self.fronts_dir.glob("step_*.npz"):
+            digits = path.stem.removeprefix("step_")
+            if digits.isdigit():
+                steps.append(int(digits))
+        return sorted(steps)
+
+    def drop_after(self, step: int, rows: list[dict[str, Any]]) -> None:
+        """Remove the fronts evaluated after ``step`` and rewrite ``metrics.csv`` as ``rows``.
+
+        What a restore from the checkpoint at ``step`` does (``rows``: the checkpoint's), so
+        the folder's newest front, metrics row and agent are of the same step.
+        """
+        for later in (s for s in self.front_steps() if s > step):
+            self.front_path(later).unlink(missing_ok=True)
+        self.write_metrics(rows)
+
+    def check_restartable(self) -> None:
+        """Raise unless this folder, which has no checkpoint, may start over from step 0.
+
+        Starting over deletes its fronts and metrics rows; that is allowed only when they
+        hold nothing past step 0 (a run interrupted before its first checkpoint).
+
+        Raises:
+            RunFolderError: one line saying what to do, for evaluations past step 0.
+        """
+        evaluated = [int(r["step"]) for r in self.read_metrics() if r["step"] > 0]
+        evaluated += [s for s in self.front_steps() if s > 0]
+        if evaluated:
+            raise RunFolderError(
+                f"{self.path} holds evaluations up to step {max(evaluated)} but no "
+                f"{CHECKPOINT_NAME}, and resuming it would retrain from step 0 over them; "
+                f"allowed: put its {CHECKPOINT_NAME} and buffer/ back, or train afresh with "
+                "--out NEW_DIR"
+            )
 
     def write_front(self, step: int, arrays: dict[str, np.ndarray]) -> Path:
         """Store the raw arrays of the evaluation at ``step`` (atomic)."""
-        self.fronts_dir.mkdir(parents=True, exist_ok=True)
+        make_dirs(self.fronts_dir)
         path = self.front_path(step)
         atomic_savez(path, arrays)
         return path
 
     def read_front(self, step: int | None = None) -> dict[str, np.ndarray]:
-        """The raw arrays of the evaluation at ``step`` (default: the latest)."""
+        """The raw arrays of the evaluation at ``step`` (default: the latest).
+
+        Raises:
+            RunFolderError: one line naming the file, for no front (at ``step``) or a
+                damaged one.
+        """
         if step is None:
-            files = sorted(self.fronts_dir.glob("step_*.npz"))
-            if not files:
+            steps = self.front_steps()
+            if not steps:
                 raise RunFolderError(f"{self.path} holds no evaluated front yet")
-            path = files[-1]
-        else:
-            path = self.front_path(step)
-        with np.load(path) as data:
-            return {k: data[k] for k in data.files}
+            step = steps[-1]
+        path = self.front_path(step)
+        if not path.is_file():
+            raise RunFolderError(f"{self.path} holds no front of step {step} ({path})")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return {k: data[k] for k in data.files}
+        except _READ_ERRORS as e:
+            raise RunFolderError(f"{path} is damaged ({_corrupt_reason(e)})") from None

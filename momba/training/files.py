@@ -45,8 +45,12 @@ def fsync_dir(path: str | Path) -> None:
             os.close(fd)
 
 
-def make_dirs(path: str | Path) -> None:
-    """``mkdir -p path``; each folder it creates is fsynced in its parent (durable)."""
+def make_dirs(path: str | Path) -> list[Path]:
+    """``mkdir -p path``; each folder it creates is fsynced in its parent (durable).
+
+    Returns:
+        The folders it created, outermost first.
+    """
     missing, folder = [], Path(path)
     while not folder.exists() and folder != folder.parent:
         missing.append(folder)
@@ -54,6 +58,7 @@ def make_dirs(path: str | Path) -> None:
     for folder in reversed(missing):
         folder.mkdir(exist_ok=True)
         fsync_dir(folder.parent)
+    return missing[::-1]
 
 
 def temporary_name(path: Path) -> Path:
@@ -122,7 +127,8 @@ def _holder(f) -> str:
 def folder_lock(folder: str | Path, *, wait: bool = False) -> Iterator[None]:
     """Hold the writer lock of run folder ``folder`` (an exclusive ``flock`` on ``RUN/.lock``).
 
-    The folder is created if missing (and removed again on release if it is still empty).
+    The folder (and its missing parents) is created if missing, and removed again on
+    release if it is still empty.
     The lock is re-entrant within one process (the sweep's task holds it while the trainer
     it calls takes it again). The kernel drops it when the holder dies, however it dies
     (SIGKILL included). It protects one host's processes from each other; on a cluster it
@@ -156,9 +162,9 @@ def folder_lock(folder: str | Path, *, wait: bool = False) -> Iterator[None]:
                 _HELD[key] -= 1
         return
     path = folder / LOCK_NAME
-    created = not folder.exists()
+    created: list[Path] = []
     while True:
-        make_dirs(folder)
+        created += make_dirs(folder)
         f = open(path, "a+")  # noqa: SIM115 (closed on release)
         try:
             fcntl.flock(f, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
@@ -189,9 +195,11 @@ def folder_lock(folder: str | Path, *, wait: bool = False) -> Iterator[None]:
             _HELD.pop(key, None)
         with contextlib.suppress(OSError):
             path.unlink()
-        if created:
-            with contextlib.suppress(OSError):
-                folder.rmdir()  # a failed start leaves no empty folder behind
+        for made in reversed(created):  # a failed start leaves no empty folder behind
+            try:
+                made.rmdir()
+            except OSError:
+                break
         f.close()
 
 

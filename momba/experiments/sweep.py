@@ -19,7 +19,11 @@ node) is re-run by Ray up to ``retries`` times, and the re-run resumes from the
 trial's last checkpoint. A trial that raises is not retried: its one-line error
 is reported (and its traceback kept in ``sweep.json``) and the other trials go
 on. A folder that holds a run with another config than the sweep's (the sweep
-file changed since) fails that trial with a one-line error and is left as it is.
+file changed since), or a damaged file, fails that trial with a one-line error
+and is left as it is. A seed that diverges (a NaN or ±inf) is reported
+``diverged`` and is not run again by later sweep runs; its chunk-mates finish.
+What happens to each folder is decided by the run folder itself
+(:func:`momba.training.runs.ensure_runs`), as for ``momba train --resume``.
 """
 
 from __future__ import annotations
@@ -242,7 +246,10 @@ def run_task(
       ``resumed`` (``skipped`` for the finished ones);
     - new folders: trained from step 0, together (``trained``);
     - a started run of an algorithm that keeps no checkpoint (a baseline, always a task of
-      one): run again from step 0 in an emptied folder (``restarted``).
+      one): run again from step 0 in an emptied folder (``restarted``);
+    - a run that diverged (its checkpoint records it): left as it is, out of the batch
+      (``diverged``); a seed that diverges now is reported so too, and its chunk-mates,
+      which the trainer runs to the end, as finished.
 
     A seed trained beside others differs from the same seed trained alone by float32
     rounding only (XLA sums a batched matmul in another order; tests/test_seeds.py
@@ -260,16 +267,19 @@ def run_task(
         configs: the trials' configs (one config but for the seed).
         folders: their run folders, in the same order.
         cache_dir: JAX compilation cache folder (see :func:`_use_compile_cache`), or ``None``.
-        locks: the trials' lock files (:func:`lock_path`), or ``None`` for no locks.
+        locks: the trials' lock files (:func:`lock_path`), held from before the folders
+            are read; with ``None`` the folders are still locked (waiting for a holder),
+            from when the runs start.
         exit_with_parent: end this process at once when its parent process (a Ray
             worker's raylet) dies, so that a worker of a killed sweep does not go on
             writing (see :func:`_exit_with_parent`). Set by the sweep for its Ray tasks.
 
     Returns:
         One dict per folder: ``{"action": "skipped" | "trained" | "resumed" | "restarted",
-        "seconds": ..., "final": {...}}``, or ``{"error": line, "seconds": ...}`` for a
-        folder that cannot be used (:func:`trial_state`'s one-line error; the other
-        folders of the task still run).
+        "seconds": ..., "final": {...}}``, ``{"diverged": line, "final": {...}, "seconds":
+        ...}`` for a run that diverged, or ``{"error": line, "seconds": ...}`` for a folder
+        that cannot be used (:func:`trial_state`'s one-line error, e.g. a damaged file named;
+        the other folders of the task still run).
 
     Raises:
         ValueError: one line, when a run fails on bad input (every trial of the task fails).

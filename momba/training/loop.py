@@ -280,7 +280,7 @@ class Trainer:
         s.rows, s.last_train = list(meta["rows"]), dict(meta["last_train"])
         s.saturation_warned = bool(meta.get("saturation_warned", False))
         batch, seeds = meta.get("batch_seeds"), [t.config.seed for t in self.seeds]
-        if batch is not None and list(batch) != seeds:
+        if batch is not None and sorted(batch) != sorted(seeds):  # another grouping
             tqdm.write(
                 f"warning: {s.folder.path} trained with seeds {list(batch)} together and now "
                 f"resumes with seeds {seeds}, so its results will not be bit-identical to an "

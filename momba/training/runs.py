@@ -85,13 +85,13 @@ def ensure_runs(
     if not paths:
         return []
     entry = algorithm(configs[0].algo)
+    if not reset and not entry.can("resume"):  # --resume of a baseline: never touch it
+        entry.refuse("resume", paths[0])
     with lock_all(paths, wait=wait):
         plans = [
             RunFolder(p).plan(c, rerun_diverged=rerun_diverged)
             for c, p in zip(configs, paths, strict=True)
         ]
-        if not reset and not entry.can("resume"):  # --resume of a baseline: never touch it
-            entry.refuse("resume", paths[0])
         done = {i: EnsuredRun("diverged", None) for i, p in enumerate(plans) if p == "diverged"}
         existing = [i for i, plan in enumerate(plans) if plan not in ("train", "diverged")]
         if entry.can("resume") and any(plans[i] == "resume" for i in existing):

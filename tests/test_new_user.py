@@ -494,6 +494,8 @@ def _report_analysis(root: Path, env_id: str):
             if with_front:
                 folder.write_front(step, front)
         folder.write_metrics(rows)
+        meta = {"config": config.to_dict(), "step": 1000, "rows": rows, "finished": True}
+        save_checkpoint(folder.checkpoint_path, {}, meta)  # a finished momba run has one
     return analyse(collect(root), reps=20)
 
 

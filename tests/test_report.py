@@ -15,6 +15,7 @@ from momba.report import add_parser, run, stats, write_report
 from momba.report.collect import collect
 from momba.report.page import build_tables
 from momba.report.tables import analyse
+from momba.training.checkpoint import save_checkpoint
 from momba.training.run_folder import RunFolder
 
 REPS = 60  # bootstrap replications in tests (the report's default is 2000)
@@ -124,6 +125,9 @@ def _make_run(root, env_id, label, seed, final_hv, *, config=None, last=1000, po
         rows.append({"step": step, "hv": final_hv * frac, "eum": final_hv * frac / 100})
         folder.write_front(step, _front(points, seed))
     folder.write_metrics(rows)
+    if config.algo == "momba" and last >= config.steps:  # a finished momba run: checkpointed
+        meta = {"config": config.to_dict(), "step": last, "rows": rows, "finished": True}
+        save_checkpoint(folder.checkpoint_path, {}, meta)
     return folder
 
 

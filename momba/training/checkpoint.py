@@ -289,10 +289,11 @@ def write_buffer_segments(
 def prune_buffer_segments(folder: Path, layout: dict[str, Any] | None) -> None:
     """Delete the segment files ``layout`` does not name and every stale temporary file.
 
-    Temporaries (``*.tmp``, a killed writer's) go from the run folder, ``fronts/`` and
-    ``buffer/``; the caller holds the folder's writer lock, so none is in flight.
+    Temporaries (``*.tmp``, a killed writer's) go from the run folder, ``fronts/``,
+    ``evaluations/`` and ``buffer/``; the caller holds the folder's writer lock, so none is
+    in flight.
     """
-    for sub in (folder, folder / "fronts"):
+    for sub in (folder, folder / "fronts", folder / "evaluations"):
         remove_temporaries(sub)
     directory = folder / BUFFER_DIR
     if not directory.is_dir():

@@ -6,7 +6,8 @@ import numpy as np
 
 from momba.config import Config
 from momba.experiments.archive import archive, main
-from momba.report.collect import collect
+from momba.report.collect import collect, read_run
+from momba.training.checkpoint import save_checkpoint
 from momba.training.run_folder import RunFolder
 
 
@@ -56,3 +57,29 @@ def test_archive_copies_finished_runs_small_files_only(tmp_path, capsys):
     assert "0 run folder(s) written" in capsys.readouterr().out
     assert main([str(tmp_path / "absent"), str(dst)]) == 2
     assert "absent is not a folder" in capsys.readouterr().err
+
+
+def test_a_momba_run_copied_without_its_checkpoint_is_complete_for_the_report(tmp_path):
+    config = dataclasses.replace(Config(env_id="momba/Hopper-v4"), steps=1000, eval_every=500)
+    src = RunFolder(tmp_path / "runs" / "momba" / "seed_0")
+    src.create(config.to_dict(), "test")
+    rows = [{"step": s, "hv": float(s), "eum": 1.0} for s in (0, 500, 1000)]
+    src.write_metrics(rows)
+    for row in rows:
+        src.write_front(row["step"], {"returns": np.zeros((3, 2))})
+    save_checkpoint(
+        src.checkpoint_path,
+        {},
+        {"config": config.to_dict(), "step": 1000, "rows": rows, "finished": True},
+    )
+    (copy,) = archive(tmp_path / "runs", tmp_path / "results")
+    assert not (copy / "checkpoint.npz").exists()
+    # no agent in the copy: never finished for resume, but its results are complete
+    assert RunFolder(copy).state().state == "started"
+    run = read_run(copy)
+    assert run.finished and run.hv.tolist() == [0.0, 500.0, 1000.0]
+    # a copy whose evaluations stop short of the budget stays unfinished
+    short = RunFolder(tmp_path / "short")
+    short.create(config.to_dict(), "test")
+    short.write_metrics(rows[:2])
+    assert not read_run(short.path).finished

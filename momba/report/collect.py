@@ -3,10 +3,13 @@
 A *run folder* is any folder under the results root holding a ``config.json``
 with a ``"momba_format"`` key; it is read with :class:`momba.training.run_folder.RunFolder`
 only (nothing is ever re-run). Runs are grouped by ``(env_id, label)``, the seeds
-of a group are ``config.seed``, and a run is *finished* when its run folder says so
-(:meth:`momba.training.run_folder.RunFolder.state`: its checkpoint is finished at its
-budget ``config.steps``, or, without a checkpoint, its last evaluation is at that budget;
-the sweep and ``momba train --resume`` ask the same). Unfinished runs are left out by
+of a group are ``config.seed``, and a run is *finished* when its results are complete:
+its run folder says so (:meth:`momba.training.run_folder.RunFolder.state`, which the sweep
+and ``momba train --resume`` ask: its checkpoint is finished at its budget
+``config.steps``, or, for a baseline, its last evaluation is at that budget), or the
+folder is a results copy without a checkpoint (``results/``, made by
+:mod:`momba.experiments.archive`) whose last evaluation is at the budget. The report
+needs the evaluations only, not the agent. Unfinished runs are left out by
 default (and listed); a group's *final* evaluation is the largest step that all
 of its runs evaluated.
 """
@@ -191,8 +194,17 @@ def read_run(path: str | Path) -> Run:
         eum=column("eum"),
         train_s=column("train_s"),
         config=config,
-        state=folder.state(int(config.get("steps", 0))).state,
+        state=_results_state(folder, int(config.get("steps", 0)), rows),
     )
+
+
+def _results_state(folder: RunFolder, budget: int, rows: list[dict[str, float]]) -> RunStateName:
+    """The folder's state, with a checkpoint-less results copy finished by its evaluations."""
+    state = folder.state(budget).state
+    copied = state == "started" and not folder.checkpoint_path.is_file()
+    if copied and rows and rows[-1]["step"] >= budget:
+        return "finished"
+    return state
 
 
 def _group(env_id: str, label: str, runs: list[Run], notes: list[str]) -> Group | None:

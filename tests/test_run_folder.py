@@ -100,7 +100,9 @@ def test_without_a_checkpoint_a_momba_run_is_not_finished_and_resume_keeps_it(
     folder.checkpoint_path.unlink()
     assert [r["step"] for r in folder.read_metrics()] == [0, 120]
     assert folder.state() == RunState("started", 0)
-    assert _readers(run) == ("started", "started", "started")
+    # the sweep and the folder: not finished; the report: its results are complete (a
+    # results copy, as results/ holds: momba.experiments.archive)
+    assert _readers(run) == ("started", "finished", "started")
     before = _files(run)
     with pytest.raises(RunFolderError) as info:
         resume(run, progress=False)

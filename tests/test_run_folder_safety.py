@@ -22,9 +22,9 @@ from momba.training.checkpoint import load_checkpoint, read_checkpoint_meta
 from momba.training.files import LOCK_NAME, FolderLockedError, locked_by
 from momba.training.hooks import DivergenceError, Hook
 from momba.training.loop import resume, train
-from momba.training.run_folder import METRIC_COLUMNS, RunFolder
+from momba.training.run_folder import METRIC_COLUMNS, TIMING_COLUMNS, RunFolder
 
-TIMING = {"sps", "wall_s", "eval_s"}
+TIMING = set(TIMING_COLUMNS)
 
 
 def comparable(rows):

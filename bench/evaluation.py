@@ -47,6 +47,7 @@ from momba.agent import Agent, compiled
 from momba.config import AgentConfig
 from momba.envs import ENV_ID_TO_TASK, MujocoBatchedEnv, get_task, make_batched_env, make_env
 from momba.evaluation import FrontEvaluation, equally_spaced_preferences, evaluate_front
+from momba.provenance import describe_machine
 
 ENVS = ("momba/Hopper-v4", "momba/HalfCheetah-v4")
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -436,6 +437,7 @@ def main() -> None:
         help="smoke run: 10 preferences x 2 episodes, loop of 4, 1 repeat",
     )
     args = parser.parse_args()
+    print(describe_machine())
     if args.quick:
         args.preferences, args.episodes, args.repeats = 10, 2, 1
         args.episodes_loop = 4 if args.episodes_loop is None else args.episodes_loop

@@ -17,6 +17,7 @@ import dataclasses
 import jax
 
 from momba.config import Config
+from momba.provenance import describe_machine
 from momba.training.loop import Trainer
 
 
@@ -36,6 +37,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200, help="learning steps per seed")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 4])
     args = parser.parse_args()
+    print(describe_machine())
     warmup = 64
     config = Config(
         env_id=args.env,

@@ -27,6 +27,7 @@ import jax
 import numpy as np
 
 from momba.config import Config
+from momba.provenance import describe_machine
 from momba.training.loop import Trainer
 
 #: The metrics of an update before the critic diagnostics existed.
@@ -66,6 +67,7 @@ def main() -> None:
     parser.add_argument("--env", default="momba/Hopper-v4")
     parser.add_argument("--steps", type=int, default=300)
     args = parser.parse_args()
+    print(describe_machine())
     warmup = 64
     config = Config(
         env_id=args.env,

@@ -20,6 +20,7 @@ import numpy as np
 
 from momba.agent import Agent, Batch, compiled, compiled_seeds, stack_states
 from momba.config import AgentConfig
+from momba.provenance import describe_machine
 
 DIMS = {"momba/Hopper-v4": (11, 3, 2), "momba/HalfCheetah-v4": (17, 6, 2)}
 
@@ -127,6 +128,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
     args = parser.parse_args()
+    print(describe_machine())
     print(f"devices: {jax.devices()}")
     peak = matmul_peak()
     print(f"fp32 matmul peak (this process): {peak:.1f} GFLOP/s")

@@ -26,6 +26,7 @@ from update import forward_macs, matmul_peak, random_batch
 from momba.agent import Agent
 from momba.config import AgentConfig, NetworkConfig
 from momba.networks.layers import project_weights
+from momba.provenance import describe_machine
 
 
 def parts(agent: Agent):
@@ -79,6 +80,7 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=256, help="critic width")
     parser.add_argument("--batch", type=int, default=256)
     args = parser.parse_args()
+    print(describe_machine())
     config = AgentConfig(batch_size=args.batch, critic=NetworkConfig(width=args.width, blocks=2))
     agent = Agent(config, 11, (-1.0,) * 3, (1.0,) * 3, 2)  # Hopper-v4's dimensions
     state = agent.init(0)

@@ -95,6 +95,9 @@ def main() -> None:
     if args.worker:
         print(json.dumps(worker(args.updates, args.utd)))
         return
+    from momba.provenance import describe_machine
+
+    print(describe_machine())
     names = [n for n in CANDIDATES if not args.only or n in args.only.split(",") or n == "default"]
     results: dict[str, list[dict]] = {n: [] for n in names}
     for r in range(args.rounds):

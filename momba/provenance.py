@@ -146,6 +146,21 @@ def provenance() -> dict[str, Any]:
     }
 
 
+def describe_machine() -> str:
+    """One line for a benchmark's output: CPU model, cores, features, key versions, load.
+
+    Example: ``cpu AMD EPYC (2 cores; sse4_2 avx avx2 fma f16c); jax 0.10.2, mujoco 4.1.0;
+    load average 1.02``. Timings are only comparable on the same line.
+    """
+    cpu, versions = cpu_info(), library_versions()
+    libs = ", ".join(f"{n} {versions[n]}" for n in ("jax", "mujoco", "torch") if n in versions)
+    try:
+        load = f"; load average {os.getloadavg()[0]:.2f}"
+    except OSError:
+        load = ""
+    return f"cpu {cpu['model']} ({cpu['cores']} cores; {' '.join(cpu['features'])}); {libs}{load}"
+
+
 def pinned_closure(root: str = "momba", extras: tuple[str, ...] = ()) -> list[str]:
     """``name==version`` of every installed distribution ``root`` (with ``extras``) needs.
 

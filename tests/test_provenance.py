@@ -80,3 +80,13 @@ def test_pinned_closure_is_the_dependency_closure_at_installed_versions():
     for pin in pins:
         name, version = pin.split("==")
         assert importlib.metadata.version(name) == version
+
+
+def test_describe_machine_names_the_cpu_and_versions(tmp_path):
+    import jax
+
+    from momba.provenance import describe_machine
+
+    line = describe_machine()
+    assert line.startswith(f"cpu {cpu_info()['model']} ({cpu_info()['cores']} cores; ")
+    assert f"jax {jax.__version__}" in line and "\n" not in line

@@ -54,7 +54,9 @@ def _train_parser(sub) -> None:
         "--env",
         dest="env_id",
         default=DEMO["env_id"],
-        help="momba or MO-Gymnasium continuous-action env id (default %(default)s)",
+        help="env id (default %(default)s): a momba id, a continuous-action MO-Gymnasium id, "
+        "an id your package registers, or package.module:Env-v0 (the module is imported "
+        "first); env keyword arguments: --set env_kwargs.NAME=VALUE",
     )
     p.add_argument(
         "--steps",
@@ -309,14 +311,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
         from momba.envs import num_objectives, validate_env_id
         from momba.evaluation.preferences import check_num_preferences
 
-        if not any(item.strip().startswith("env_id") for item in args.overrides):
+        if not any(item.strip().startswith("env_") for item in args.overrides):
             validate_env_id(args.env_id)  # first: --eval-prefs is checked against its objectives
             d = num_objectives(args.env_id)
             check_num_preferences(args.eval_prefs, d, "--eval-prefs", args.env_id)
         config = build_config(args)
-        validate_env_id(config.env_id)
+        validate_env_id(config.env_id, config.env_kwargs)
         flag = "--eval-prefs" if config.eval_prefs == args.eval_prefs else "eval_prefs"
-        check_num_preferences(config.eval_prefs, num_objectives(config.env_id), flag, config.env_id)
+        d = num_objectives(config.env_id, config.env_kwargs)
+        check_num_preferences(config.eval_prefs, d, flag, config.env_id)
         seeds = args.seeds or [config.seed]
         out = args.out
         if out is None:
@@ -358,7 +361,10 @@ def _check_evaluate(args: argparse.Namespace) -> Algorithm:
     if args.seed < 0:
         raise ValueError(f"--seed {args.seed} is invalid; allowed: an integer >= 0")
     check_num_preferences(
-        args.eval_prefs, num_objectives(config.env_id), "--eval-prefs", config.env_id
+        args.eval_prefs,
+        num_objectives(config.env_id, config.env_kwargs),
+        "--eval-prefs",
+        config.env_id,
     )
     read_checkpoint_meta(folder.checkpoint_path)
     return entry

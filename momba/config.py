@@ -24,6 +24,35 @@ PreferenceSampling = Literal["episode", "step"]
 DoubleQ = Literal["scalarised", "elementwise"]
 
 
+class EnvKwargs(dict):
+    """The keyword arguments of ``gymnasium.make`` for a run's env (``Config.env_kwargs``).
+
+    A ``dict`` of JSON values that can be hashed (a frozen :class:`Config` must be) and is
+    never changed in place: :func:`override` builds a new one.
+    """
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(json.dumps(self, sort_keys=True, default=str))
+
+    def _frozen(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError("env_kwargs cannot be changed in place; use momba.config.override")
+
+    __setitem__ = __delitem__ = update = pop = popitem = clear = setdefault = _frozen  # type: ignore[assignment]
+
+
+def _json_value(text: Any) -> Any:
+    """A ``--set env_kwargs.NAME=VALUE`` value: JSON when it parses, else the string.
+
+    ``3``, ``0.5``, ``true``, ``[1, 2]`` and ``null`` are JSON; ``abc`` stays ``"abc"``.
+    """
+    if not isinstance(text, str):
+        return text
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
 @dataclasses.dataclass(frozen=True)
 class NetworkConfig:
     """Size of one network (actor or critic).
@@ -114,7 +143,13 @@ class Config:
     """A whole training run.
 
     Attributes:
-        env_id: a momba id (``momba/Hopper-v4``) or MO-Gymnasium continuous-action id.
+        env_id: a momba id (``momba/Hopper-v4``), an MO-Gymnasium continuous-action id, any
+            id a package registers with ``gymnasium.register``, or ``package.module:Env-v0``
+            (the module is imported first, as ``gymnasium.make`` does).
+        env_kwargs: keyword arguments of ``gymnasium.make(env_id, **env_kwargs)``, used
+            wherever the env is built (training, evaluation, ``play``); JSON values.
+            Set one with ``--set env_kwargs.NAME=VALUE``. Left out of :meth:`to_dict`
+            when empty, so runs without it keep their ``config.json``.
         steps: environment steps to train for.
         seed: seed of every random stream of the run (CPU results are bit-reproducible).
         buffer_size: replay capacity in transitions.
@@ -133,6 +168,7 @@ class Config:
     """
 
     env_id: str = "momba/Hopper-v4"
+    env_kwargs: EnvKwargs = dataclasses.field(default_factory=EnvKwargs)
     steps: int = 1_000_000
     seed: int = 0
     buffer_size: int = 1_000_000
@@ -147,8 +183,12 @@ class Config:
     agent: AgentConfig = AgentConfig()
 
     def to_dict(self) -> dict[str, Any]:
-        """The config as plain JSON-serialisable data."""
-        return dataclasses.asdict(self)
+        """The config as plain JSON-serialisable data (``env_kwargs`` only when not empty)."""
+        data = dataclasses.asdict(self)
+        data["env_kwargs"] = dict(self.env_kwargs)
+        if not self.env_kwargs:
+            del data["env_kwargs"]
+        return data
 
     def to_json(self) -> str:
         """The config as indented JSON."""
@@ -235,7 +275,8 @@ def _coerce(value: Any, hint: Any, key: str) -> Any:
         try:
             number = float(value) if hint is float else int(str(value).replace("_", ""))
         except (TypeError, ValueError):
-            raise ValueError(f"{key}={value!r} is invalid; allowed: a {hint.__name__}") from None
+            kind = "a number" if hint is float else "an integer"
+            raise ValueError(f"{key}={value!r} is invalid; allowed: {kind}") from None
         return number
     if hint is str:
         return str(value)
@@ -287,6 +328,8 @@ def _override(config: Any, key: str, value: Any, full_key: str) -> Any:
     if head not in hints:
         raise ValueError(unknown)
     hint = hints[head]
+    if hint is EnvKwargs:
+        return dataclasses.replace(config, env_kwargs=_env_kwargs(config.env_kwargs, rest, value))
     if rest:
         if not dataclasses.is_dataclass(hint):
             raise ValueError(unknown)
@@ -302,6 +345,26 @@ def _override(config: Any, key: str, value: Any, full_key: str) -> Any:
     else:
         new = _coerce(value, hint, full_key)
     return dataclasses.replace(config, **{head: new})
+
+
+def _env_kwargs(current: EnvKwargs, name: str, value: Any) -> EnvKwargs:
+    """``env_kwargs`` with ``name`` set to ``value`` (or all replaced by ``value``: no name)."""
+    if name:
+        if not name.isidentifier():
+            raise ValueError(
+                f"env_kwargs.{name} is invalid; allowed: env_kwargs.NAME=VALUE with NAME a "
+                "keyword argument of the env (a Python identifier)"
+            )
+        return EnvKwargs({**current, name: _json_value(value)})
+    value = _json_value(value)
+    if not isinstance(value, dict) or not all(
+        isinstance(k, str) and k.isidentifier() for k in value
+    ):
+        raise ValueError(
+            f"env_kwargs={value!r} is invalid; allowed: a JSON object of keyword arguments, "
+            "or env_kwargs.NAME=VALUE"
+        )
+    return EnvKwargs(value)
 
 
 def parse_seeds(value: Any, key: str = "seeds") -> list[int]:

@@ -134,31 +134,42 @@ class Policy:
     :class:`momba.agent.AgentState` whose only filled fields are ``actor`` and
     ``obs_stats``.
 
+    Observations may have the env's own shape (:attr:`observation_shape`, e.g. an image)
+    or be flattened to ``obs_dim``; they are flattened in C order, as in training.
+
     Attributes:
         run_dir: the run folder.
         env_id: the environment the run trained on.
         reward_dim: number of objectives ``d``.
-        obs_dim: observation size.
+        obs_dim: length of the flattened observation.
+        observation_shape: the env's observation shape.
         action_dim: ``|A|``.
-        action_space: the env's ``gymnasium.spaces.Box`` of actions.
+        action_space: the env's ``gymnasium.spaces.Box`` of actions (float32).
+        observation_space: a float32 ``Box`` of the env's observation shape (unbounded).
         objectives: the ``d`` objective names (see :func:`objective_names`).
         step: environment step of the loaded checkpoint.
+        gamma: the run's discount factor (morl-baselines' evaluators read it).
         config: the run's :class:`momba.Config`.
         agent: the :class:`momba.agent.Agent` (static: dimensions and modules).
+        interface: the :class:`momba.envs.interface.EnvInterface` (spaces, objectives).
     """
 
-    def __init__(self, run_dir: Path, config, agent, state, step: int, action_space):
+    def __init__(self, run_dir: Path, config, agent, state, step: int, interface):
         self.run_dir = Path(run_dir)
         self.config = config
         self.agent = agent
         self.state = state
         self.step = int(step)
+        self.interface = interface
         self.env_id: str = config.env_id
         self.reward_dim: int = agent.reward_dim
         self.obs_dim: int = agent.obs_dim
+        self.observation_shape: tuple[int, ...] = tuple(interface.observation_shape)
         self.action_dim: int = agent.action_dim
-        self.action_space = action_space
-        self.objectives = objective_names(self.env_id, self.reward_dim)
+        self.action_space = interface.action_space()
+        self.observation_space = interface.observation_space()
+        self.objectives = tuple(interface.objectives)
+        self.gamma: float = float(config.agent.gamma)
         self._key = None
 
     def __repr__(self) -> str:
@@ -169,14 +180,19 @@ class Policy:
 
     def _inputs(self, obs: Any, preference: Any) -> tuple[np.ndarray, np.ndarray, bool]:
         o = np.asarray(obs, dtype=np.float32)
-        if o.ndim not in (1, 2) or o.shape[-1] != self.obs_dim:
+        shape, n = self.observation_shape, self.obs_dim
+        if o.shape in ((n,), shape):
+            unbatched = True
+        elif o.ndim >= 1 and o.shape[1:] in ((n,), shape):
+            unbatched = False
+        else:
+            also = f" or {shape} / (B, *{shape})" if shape != (n,) else ""
             raise ValueError(
-                f"observation of shape {o.shape} is invalid; allowed: ({self.obs_dim},) or "
-                f"(B, {self.obs_dim})"
+                f"observation of shape {o.shape} is invalid; allowed: ({n},) or (B, {n}){also}"
             )
         w = check_preferences(preference, self.reward_dim)
-        single = o.ndim == 1 and np.ndim(preference) == 1
-        o = o.reshape(-1, self.obs_dim)
+        single = unbatched and np.ndim(preference) == 1
+        o = o.reshape(-1, n)
         if len(o) != len(w):
             if len(o) == 1:
                 o = np.repeat(o, len(w), axis=0)
@@ -230,6 +246,74 @@ class Policy:
         """The last evaluated front of the run (``fronts/step_*.npz``)."""
         return read_front(self.run_dir, self.objectives)
 
+    def eval(self, obs: Any, w: Any) -> np.ndarray:
+        """``act(obs, w)``: the deterministic action, in morl-baselines' agent form.
+
+        ``morl_baselines.common.evaluation.eval_mo`` and ``policy_evaluation_mo`` call
+        ``agent.eval(obs, w)`` each step (and read :attr:`gamma`), so a :class:`Policy` can
+        be evaluated by them as it is.
+        """
+        return self.act(obs, w)
+
+    def at(self, preference: Any) -> FixedPreferencePolicy:
+        """The policy at one fixed preference, with Stable-Baselines3's ``predict``.
+
+        Args:
+            preference: ``(d,)`` weights on the simplex.
+
+        Returns:
+            A :class:`FixedPreferencePolicy` (``predict``, ``observation_space``,
+            ``action_space``), e.g. for ``stable_baselines3.common.evaluation.evaluate_policy``
+            on ``mo_gymnasium.wrappers.LinearReward(env, weight=w)``.
+        """
+        w = check_preferences(preference, self.reward_dim)
+        if len(w) != 1:
+            raise ValueError(
+                f"preference of shape {np.shape(preference)} is invalid; allowed: one "
+                f"preference of {self.reward_dim} weights"
+            )
+        return FixedPreferencePolicy(self, w[0])
+
+
+class FixedPreferencePolicy:
+    """A :class:`Policy` conditioned on one preference, with SB3's ``predict`` interface.
+
+    Attributes:
+        policy: the preference-conditioned policy.
+        preference: ``(d,)`` float32, the fixed weights.
+        observation_space: the policy's observation space.
+        action_space: the policy's action space.
+    """
+
+    def __init__(self, policy: Policy, preference: np.ndarray):
+        self.policy = policy
+        self.preference = np.asarray(preference, np.float32)
+        self.observation_space = policy.observation_space
+        self.action_space = policy.action_space
+
+    def __repr__(self) -> str:
+        return f"FixedPreferencePolicy({self.policy!r}, preference={self.preference.tolist()})"
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Actions for one or a batch of observations, as ``BaseAlgorithm.predict``.
+
+        Args:
+            observation: ``(obs_dim,)`` / the env's shape, or a batch of them.
+            state: ignored (the policy has no recurrent state).
+            episode_start: ignored.
+            deterministic: ``tanh(mean)``; ``False`` samples (see :meth:`Policy.act`).
+
+        Returns:
+            ``(action, None)``: float32 ``(|A|,)`` or ``(B, |A|)``.
+        """
+        return self.policy.act(observation, self.preference, deterministic=deterministic), None
+
 
 @functools.lru_cache(maxsize=16)
 def _functions(agent) -> dict[str, Any]:
@@ -279,6 +363,7 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
     from momba.agent.agent import AgentState
     from momba.config import from_dict
     from momba.envs import make_env
+    from momba.envs.interface import INTERFACE_KEY, EnvInterface, env_interface
     from momba.training.checkpoint import (
         CheckpointError,
         flatten_state,
@@ -306,12 +391,16 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
             f"step={step} is invalid; allowed: {kept} (a run folder keeps only its latest "
             "checkpoint)"
         )
-    env = make_env(config.env_id)
-    try:
-        agent = build_agent(config, env)
-        action_space = env.action_space
-    finally:
-        env.close()
+    record = folder.read_extra(INTERFACE_KEY)
+    if record is not None:  # recorded at training: the env need not be built (or installed)
+        interface = EnvInterface.from_dict(record)
+    else:  # a folder written before the interface was recorded
+        env = make_env(config.env_id, config.env_kwargs)
+        try:
+            interface = env_interface(config.env_id, env)
+        finally:
+            env.close()
+    agent = build_agent(config, interface)
     shapes = jax.eval_shape(agent.init, 0)  # no parameters are computed
     empty = {f.name: None for f in dataclasses.fields(AgentState)}
     template = AgentState(**{**empty, "actor": shapes.actor, "obs_stats": shapes.obs_stats})
@@ -324,4 +413,4 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
     except (OSError, ValueError) as e:
         raise CheckpointError(f"checkpoint {where} is unreadable ({e})") from None
     state = unflatten_state(template, arrays, where)
-    return Policy(path, config, agent, state, kept, action_space)
+    return Policy(path, config, agent, state, kept, interface)

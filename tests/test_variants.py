@@ -321,7 +321,7 @@ def test_agent_keys_work_without_prefix():
         ("critic_loss", "huber", "critic_loss='huber' is invalid; allowed: ce, mse"),
         ("double_q", "max", "allowed: scalarised, elementwise"),
         ("reward_scaling", "maybe", "allowed: true or false"),
-        ("critic.width", "wide", "allowed: a int"),
+        ("critic.width", "wide", "allowed: an integer"),
     ],
 )
 def test_bad_overrides_are_one_line_errors(key, value, fragment):

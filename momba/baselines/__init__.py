@@ -115,10 +115,9 @@ def train_baseline(
 
     if out is not None:  # checked before the library loads or anything is written
         RunFolder(out).check_new(config.to_dict())
-    validate_env_id(config.env_id)
-    check_num_preferences(
-        config.eval_prefs, num_objectives(config.env_id), "eval_prefs", config.env_id
-    )
+    validate_env_id(config.env_id, config.env_kwargs)
+    d = num_objectives(config.env_id, config.env_kwargs)
+    check_num_preferences(config.eval_prefs, d, "eval_prefs", config.env_id)
     require_extra(config.algo)
     module = importlib.import_module(f"momba.baselines.{config.algo.replace('-', '_')}")
     existed = out is not None and Path(out).is_dir()  # then empty (check_new)

@@ -64,7 +64,7 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     }
     folder = create_folder(config, out, record)
     with offline_session(folder, config.seed):
-        env = seeded_env(config.env_id, config.seed)
+        env = seeded_env(config.env_id, config.seed, config.env_kwargs)
         agent = CAPQL(env, **ctor, log=False, seed=config.seed, device="cpu")
         recorder = Recorder(config, folder, agent.reward_dim, agent.gamma, progress)
         tick_on_update(agent, recorder)

@@ -339,7 +339,7 @@ class DPMORLRun:
 
         check_settings(ppo, loop)
         self.config, self.ppo, self.loop = config, dict(ppo), dict(loop)
-        probe = seeded_env(config.env_id, config.seed)
+        probe = seeded_env(config.env_id, config.seed, config.env_kwargs)
         self.d = int(probe.unwrapped.reward_space.shape[0])
         probe.close()
         self.utilities = generate_utilities(
@@ -360,7 +360,7 @@ class DPMORLRun:
         self.models: list[Any] = []
         for i, u in enumerate(self.utilities):
             env = UtilityReward(
-                seeded_env(config.env_id, config.seed + i),
+                seeded_env(config.env_id, config.seed + i, config.env_kwargs),
                 u,
                 self.normaliser,
                 loop["lam"],
@@ -471,7 +471,7 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     }
     folder = create_folder(config, out, record)
     with offline_session(folder, config.seed):
-        probe = seeded_env(config.env_id, config.seed)
+        probe = seeded_env(config.env_id, config.seed, config.env_kwargs)
         d = int(probe.unwrapped.reward_space.shape[0])
         probe.close()
         # created first, so that wall_s counts the utility generation as training time

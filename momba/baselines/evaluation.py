@@ -106,7 +106,9 @@ class Recorder:
         from momba.envs import make_batched_env
 
         if size not in self._batches:
-            self._batches[size] = make_batched_env(self.config.env_id, size)
+            self._batches[size] = make_batched_env(
+                self.config.env_id, size, env_kwargs=self.config.env_kwargs
+            )
         return self._batches[size]
 
     def evaluate_general(self, step: int, episodes: int | None, act: Policy) -> dict[str, Any]:

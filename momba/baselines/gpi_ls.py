@@ -97,8 +97,10 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     }
     folder = create_folder(config, out, record)
     with offline_session(folder, config.seed):
-        env = seeded_env(config.env_id, config.seed)
-        eval_env = seeded_env(config.env_id, config.seed + 1)  # GPI-LS' own evaluations
+        env = seeded_env(config.env_id, config.seed, config.env_kwargs)
+        eval_env = seeded_env(
+            config.env_id, config.seed + 1, config.env_kwargs
+        )  # GPI-LS' own evaluations
         agent = GPILSContinuousAction(env, **ctor, log=False, seed=config.seed, device="cpu")
         recorder = Recorder(config, folder, agent.reward_dim, agent.gamma, progress)
         tick_on_update(agent, recorder)

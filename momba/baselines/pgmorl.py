@@ -150,7 +150,7 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
 
     config = prepare_config(config)
     ctor, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)
-    probe = seeded_env(config.env_id, config.seed)
+    probe = seeded_env(config.env_id, config.seed, config.env_kwargs)
     d = int(probe.unwrapped.reward_space.shape[0])
     probe.close()
     if d not in (2, 3):
@@ -180,7 +180,9 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
             warnings.filterwarnings("ignore", message=".*is out of date.*")
             agent = PGMORL(env_id=config.env_id, origin=origin, **ctor, log=False, seed=config.seed)
         wrappers = _normalisers(agent.env)
-        eval_env = _LiveNormalised(seeded_env(config.env_id, config.seed + 1), wrappers)
+        eval_env = _LiveNormalised(
+            seeded_env(config.env_id, config.seed + 1, config.env_kwargs), wrappers
+        )
         recorder = Recorder(config, folder, agent.reward_dim, agent.gamma, progress)
         k = config.eval_episodes
 

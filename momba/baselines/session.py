@@ -136,11 +136,11 @@ def offline_session(folder: RunFolder | None, seed: int) -> Iterator[None]:
                 os.environ[key] = value
 
 
-def seeded_env(env_id: str, seed: int):
-    """A single env (momba's ``make_env``), its first reset and action space seeded."""
+def seeded_env(env_id: str, seed: int, env_kwargs: dict[str, Any] | None = None):
+    """A single env (``make_env`` with ``env_kwargs``), its reset and action space seeded."""
     from momba.envs import make_env
 
-    env = make_env(env_id)
+    env = make_env(env_id, env_kwargs)
     env.reset(seed=seed)
     env.action_space.seed(seed)
     return env

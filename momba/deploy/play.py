@@ -157,7 +157,7 @@ def play(
     kwargs: dict[str, Any] = {}
     if video is not None:
         kwargs = {"render_mode": "rgb_array", "width": width, "height": height}
-    env = make_env(policy.env_id, **kwargs)
+    env = make_env(policy.env_id, policy.config.env_kwargs, **kwargs)
     writer = None
     out: list[Episode] = []
     try:

@@ -23,9 +23,10 @@ from __future__ import annotations
 
 import os
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from types import TracebackType
+from typing import Any
 
 import gymnasium as gym
 import mujoco
@@ -294,23 +295,27 @@ class GymnasiumBatchedEnv(BatchedEnv):
     Truncation comes from each env's own ``TimeLimit``; ``max_episode_steps`` is read from its
     spec.  Actions are clipped to the action space and passed as float64.
 
+    Observations of any shape are flattened (C order) to ``obs_dim``.
+
     Args:
         env_id: A registered id with a continuous Box action space and a vector reward space.
         num_envs: Batch size ``N`` (≥ 1).
+        env_kwargs: keyword arguments of ``gymnasium.make`` (``Config.env_kwargs``).
 
     """
 
-    def __init__(self, env_id: str, num_envs: int):
+    def __init__(self, env_id: str, num_envs: int, env_kwargs: Mapping[str, Any] | None = None):
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         _check_registered(env_id)
-        first = _make(env_id)
+        kwargs = dict(env_kwargs or {})
+        first = _make(env_id, **kwargs)
         try:
             _check_env(env_id, first)
         except ValueError:
             first.close()
             raise
-        self.envs: list[gym.Env] = [first] + [_make(env_id) for _ in range(num_envs - 1)]
+        self.envs: list[gym.Env] = [first] + [_make(env_id, **kwargs) for _ in range(num_envs - 1)]
         self.env_id = env_id
         self.num_envs = num_envs
         action_space = first.action_space
@@ -354,15 +359,21 @@ class GymnasiumBatchedEnv(BatchedEnv):
             env.close()
 
 
-def make_batched_env(env_id: str, num_envs: int, num_threads: int | None = None) -> BatchedEnv:
+def make_batched_env(
+    env_id: str,
+    num_envs: int,
+    num_threads: int | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
+) -> BatchedEnv:
     """Build a batched environment for ``env_id``.
 
     Args:
-        env_id: A momba id (→ :class:`MujocoBatchedEnv`) or any other registered continuous-action
-            multi-objective id (→ :class:`GymnasiumBatchedEnv`).
+        env_id: A momba id without ``env_kwargs`` (→ :class:`MujocoBatchedEnv`) or any other
+            registered continuous-action multi-objective id (→ :class:`GymnasiumBatchedEnv`).
         num_envs: Batch size ``N``.
         num_threads: Worker threads for :class:`MujocoBatchedEnv` (default: usable CPUs);
             ignored for the Gymnasium path.
+        env_kwargs: keyword arguments of ``gymnasium.make`` (``Config.env_kwargs``).
 
     Returns:
         The batched environment.
@@ -372,6 +383,6 @@ def make_batched_env(env_id: str, num_envs: int, num_threads: int | None = None)
             :func:`momba.envs.registration.validate_env_id`).
 
     """
-    if env_id in ENV_ID_TO_TASK:
+    if env_id in ENV_ID_TO_TASK and not env_kwargs:
         return MujocoBatchedEnv(ENV_ID_TO_TASK[env_id], num_envs, num_threads)
-    return GymnasiumBatchedEnv(env_id, num_envs)
+    return GymnasiumBatchedEnv(env_id, num_envs, env_kwargs)

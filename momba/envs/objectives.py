@@ -7,11 +7,14 @@ same names the env's ``info`` uses), for other ids ``obj0``, ``obj1``, ...
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 from momba.envs.registration import ENV_ID_TO_TASK, make_env
 from momba.envs.tasks import TASKS
 
 
-def num_objectives(env_id: str) -> int:
+def num_objectives(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> int:
     """The number of objectives ``d`` of ``env_id``.
 
     A momba id is looked up in its task (nothing is built); any other id is built once as a
@@ -19,6 +22,7 @@ def num_objectives(env_id: str) -> int:
 
     Args:
         env_id: a momba or MO-Gymnasium id.
+        env_kwargs: keyword arguments of ``gymnasium.make`` (``Config.env_kwargs``).
 
     Raises:
         ValueError: as :func:`momba.envs.make_env`, for an unusable id.
@@ -26,7 +30,7 @@ def num_objectives(env_id: str) -> int:
     task = ENV_ID_TO_TASK.get(env_id)
     if task is not None:
         return TASKS[task].reward_dim
-    env = make_env(env_id)
+    env = make_env(env_id, env_kwargs)
     try:
         return int(env.unwrapped.reward_space.shape[0])
     finally:

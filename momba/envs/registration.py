@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
 import re
 import warnings
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -56,23 +58,69 @@ def _import_mo_gymnasium() -> None:
     import mo_gymnasium  # noqa: F401  (import registers the ids)
 
 
+def split_env_id(env_id: str) -> tuple[str | None, str]:
+    """``"pkg.module:Env-v0"`` as ``("pkg.module", "Env-v0")``; a plain id as ``(None, id)``.
+
+    This is ``gymnasium.make``'s form: the module is imported first, so that its import
+    registers the id.
+    """
+    module, sep, name = env_id.rpartition(":")
+    return (module, name) if sep else (None, env_id)
+
+
 def _check_registered(env_id: str) -> None:
     _import_mo_gymnasium()
     register_envs()
-    if env_id not in gym.registry:
+    module, name = split_env_id(env_id)
+    if module is not None:
+        if not module or not name:
+            raise ValueError(
+                f"environment id {env_id!r} is invalid; allowed: an id or "
+                "'package.module:Env-v0' (a module whose import registers Env-v0)"
+            )
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            raise ValueError(
+                f"environment id {env_id!r}: module {module!r} cannot be imported ({e}); "
+                "allowed: 'package.module:Env-v0' with an importable module (on PYTHONPATH)"
+            ) from None
+    if name not in gym.registry:
+        where = f"importing {module!r} registered no {name!r}; " if module else ""
         raise ValueError(
-            f"Unknown environment id {env_id!r}: use one of momba's ids "
-            f"({', '.join(MOMBA_ENV_IDS)}) or any registered MO-Gymnasium id with a continuous "
-            "(Box) action space, e.g. mo-hopper-v5."
+            f"Unknown environment id {env_id!r}: {where}use one of momba's ids "
+            f"({', '.join(MOMBA_ENV_IDS)}), a registered MO-Gymnasium id with a continuous "
+            "(Box) action space, e.g. mo-hopper-v5, any id your package registers with "
+            "gymnasium.register, or 'package.module:Env-v0' (the module's import registers it)."
         )
+
+
+def _space_error(env_id: str, what: str, space: Any, allowed: str) -> ValueError:
+    return ValueError(f"Environment {env_id!r} has {what} {space}; momba needs {allowed}.")
 
 
 def _check_env(env_id: str, env: gym.Env) -> None:
     space = env.action_space
     if not isinstance(space, spaces.Box) or not np.issubdtype(space.dtype, np.floating):
+        raise _space_error(
+            env_id, "action space", space, "a continuous (floating-point Box) action space"
+        )
+    if not (np.isfinite(space.low).all() and np.isfinite(space.high).all()):
         raise ValueError(
-            f"Environment {env_id!r} has action space {space}; momba needs a continuous "
-            "(floating-point Box) action space."
+            f"Environment {env_id!r} has action bounds low={np.asarray(space.low).tolist()} "
+            f"high={np.asarray(space.high).tolist()}; momba needs finite bounds (its tanh "
+            "policy is rescaled to them): give its action space finite low and high."
+        )
+    obs = env.observation_space
+    if not isinstance(obs, spaces.Box) or not (
+        np.issubdtype(obs.dtype, np.floating) or np.issubdtype(obs.dtype, np.integer)
+    ):
+        raise _space_error(
+            env_id,
+            "observation space",
+            obs,
+            "a numeric Box observation space (any shape; it is flattened); wrap Dict/Tuple/"
+            "Discrete observations with gymnasium.wrappers.FlattenObservation",
         )
     reward_space = getattr(env.unwrapped, "reward_space", None)
     if not isinstance(reward_space, spaces.Box) or len(reward_space.shape) != 1:
@@ -84,44 +132,63 @@ def _check_env(env_id: str, env: gym.Env) -> None:
 
 def _make(env_id: str, **kwargs: Any) -> gym.Env:
     kwargs.setdefault("disable_env_checker", True)
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=_OUT_OF_DATE.pattern)
-        return gym.make(env_id, **kwargs)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=_OUT_OF_DATE.pattern)
+            return gym.make(env_id, **kwargs)
+    except gym.error.DependencyNotInstalled as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ValueError(
+            f"environment {env_id!r} needs a package that is not installed: {first}"
+        ) from None
+    except TypeError as e:  # an env_kwargs name (or render width/height) the env does not take
+        given = {k: v for k, v in kwargs.items() if k != "disable_env_checker"}
+        raise ValueError(
+            f"environment {env_id!r} cannot be built with keyword arguments {given} ({e}); "
+            "allowed: the arguments its constructor takes (env_kwargs.NAME=VALUE)"
+        ) from None
 
 
-def validate_env_id(env_id: str) -> None:
+def validate_env_id(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> None:
     """Check that ``env_id`` names an environment momba can train on.
 
-    Accepted: the ids of :data:`MOMBA_ENV_IDS` and any registered MO-Gymnasium id (MO-Gymnasium
-    is imported first so its ``mo-*`` ids exist) whose action space is a continuous ``Box`` and
-    which declares a vector ``reward_space``.
+    Accepted: the ids of :data:`MOMBA_ENV_IDS`, any registered id (MO-Gymnasium's ``mo-*``
+    ids: MO-Gymnasium is imported first; ids a package registers with ``gymnasium.register``)
+    and ``"package.module:Env-v0"`` (the module is imported first, as ``gymnasium.make``
+    does), whose action space is a continuous ``Box`` with finite bounds, whose observation
+    space is a numeric ``Box`` (any shape: it is flattened) and which declares a vector
+    ``reward_space``.
 
     Args:
-        env_id: A Gymnasium id, e.g. ``"momba/Hopper-v4"`` or ``"mo-hopper-v5"``.
+        env_id: A Gymnasium id, e.g. ``"momba/Hopper-v4"``, ``"mo-hopper-v5"`` or
+            ``"mypkg.envs:MyEnv-v0"``.
+        env_kwargs: keyword arguments of ``gymnasium.make`` (the config's ``env_kwargs``).
 
     Raises:
-        ValueError: One line, if the id is not registered, its action space is not a
-            continuous Box, or it has no vector reward space.
+        ValueError: One line, if the id is not registered (or its module not importable),
+            the env cannot be built, its spaces are unusable, or it has no vector reward space.
 
     """
     _check_registered(env_id)
-    if env_id in ENV_ID_TO_TASK:
+    if env_id in ENV_ID_TO_TASK and not env_kwargs:
         return
     with warnings.catch_warnings():  # probing a foreign env must not print its warnings
         warnings.simplefilter("ignore")
-        env = _make(env_id)
+        env = _make(env_id, **dict(env_kwargs or {}))
     try:
         _check_env(env_id, env)
     finally:
         env.close()
 
 
-def make_env(env_id: str, **kwargs: Any) -> gym.Env:
+def make_env(env_id: str, env_kwargs: Mapping[str, Any] | None = None, **kwargs: Any) -> gym.Env:
     """Validate ``env_id`` and build it with ``gymnasium.make`` (env checker disabled).
 
     Args:
-        env_id: A momba id or a continuous-action MO-Gymnasium id.
-        **kwargs: Forwarded to ``gymnasium.make`` (e.g. ``render_mode``).
+        env_id: As :func:`validate_env_id`.
+        env_kwargs: the config's ``env_kwargs`` (keyword arguments of ``gymnasium.make``).
+        **kwargs: More ``gymnasium.make`` arguments (e.g. ``render_mode``); they win over
+            ``env_kwargs``.
 
     Returns:
         The environment, wrapped in Gymnasium's ``TimeLimit`` as registered.
@@ -131,7 +198,7 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
 
     """
     _check_registered(env_id)
-    env = _make(env_id, **kwargs)
+    env = _make(env_id, **{**dict(env_kwargs or {}), **kwargs})
     try:
         _check_env(env_id, env)
     except ValueError:

@@ -11,7 +11,8 @@ depend on how many threads step the physics.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -77,6 +78,7 @@ def evaluate_front(
     gamma: float | None = None,
     num_threads: int | None = None,
     progress: bool = False,
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> FrontEvaluation:
     """Run ``act`` for every preference × episode as one batch and collect returns.
 
@@ -93,6 +95,8 @@ def evaluate_front(
         gamma: if given, also accumulate returns discounted by ``gamma`` per step.
         num_threads: physics threads when ``env`` is an id (default: all CPUs).
         progress: show a tqdm bar over environment steps.
+        env_kwargs: keyword arguments of ``gymnasium.make`` when ``env`` is an id
+            (``Config.env_kwargs``).
 
     Returns:
         A :class:`FrontEvaluation`.
@@ -111,7 +115,7 @@ def evaluate_front(
     own_env = isinstance(env, str)
     if own_env:
         n = num_preferences if preferences is None else len(np.atleast_2d(preferences))
-        batch = make_batched_env(env, n * episodes, num_threads=num_threads)
+        batch = make_batched_env(env, n * episodes, num_threads=num_threads, env_kwargs=env_kwargs)
     else:
         batch = env
     if preferences is None:

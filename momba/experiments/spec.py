@@ -27,7 +27,8 @@ A trial's config is built in this order, later entries winning: the variant's
 preset; the sweep's ``set``; the variant's ``set``; the scale's ``set``; then
 ``steps`` (the scale's, else the variant's, else the sweep's), ``algo``,
 ``env_id``, ``seed`` and ``label``. ``env_id``, ``seed``, ``steps``, ``label``
-and ``algo`` are sweep keys and cannot appear inside a ``set``.
+and ``algo`` are sweep keys and cannot appear inside a ``set``. Env keyword arguments
+go in a ``set``: ``env_kwargs: {NAME: VALUE}`` or ``env_kwargs.NAME: VALUE``.
 
 Trials are ordered seed by seed (all envs and variants of seed 0 first), so
 that a partly finished sweep already compares every variant on every env.
@@ -434,12 +435,18 @@ def expand(
         bases[v.label] = dataclasses.replace(config, label=v.label)
 
     trials = []
+    built: set[tuple[str, Any]] = set()
     for seed in seeds:
         for env_id in envs:
             for v in variants:
                 config = dataclasses.replace(bases[v.label], env_id=env_id, seed=seed)
                 try:
                     config.validate()
+                    if config.env_kwargs and (env_id, config.env_kwargs) not in built:
+                        from momba.envs import validate_env_id
+
+                        validate_env_id(env_id, config.env_kwargs)  # once per env and kwargs
+                        built.add((env_id, config.env_kwargs))
                 except ValueError as e:
                     raise ValueError(f"variant {v.label}: {e}") from None
                 tid = trial_id(v.label, env_id, seed)

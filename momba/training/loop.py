@@ -30,6 +30,7 @@ from momba.agent import Agent, ReplayBuffer, compiled, compiled_seeds, seed_slic
 from momba.algorithms import algorithm
 from momba.config import Config, from_dict
 from momba.envs import make_batched_env, make_env, num_objectives
+from momba.envs.interface import INTERFACE_KEY, EnvInterface, env_interface
 from momba.evaluation import FrontEvaluation, evaluate_front
 from momba.evaluation.preferences import check_num_preferences, equally_spaced_preferences
 from momba.training.checkpoint import (
@@ -76,7 +77,16 @@ __all__ = [
 
 
 def build_agent(config: Config, env) -> Agent:
-    """The :class:`Agent` for ``config`` on ``env``'s dimensions."""
+    """The :class:`Agent` for ``config`` on the dimensions of ``env``.
+
+    Args:
+        config: the run's config.
+        env: a built Gymnasium env, or the :class:`momba.envs.interface.EnvInterface`
+            recorded in the run folder (the same agent, without building the env).
+    """
+    if isinstance(env, EnvInterface):
+        i = env
+        return Agent(config.agent, i.obs_dim, i.action_low, i.action_high, i.reward_dim)
     obs_dim, low, high, d = env_dims(env)
     return Agent(config.agent, obs_dim, tuple(low.tolist()), tuple(high.tolist()), d)
 
@@ -169,10 +179,12 @@ class Trainer:
         self.config = c = self.configs[0]
         self.progress = progress
         # cheap checks first: nothing below may build an env or compile before they pass
-        check_num_preferences(c.eval_prefs, num_objectives(c.env_id), "eval_prefs", c.env_id)
-        self.env = make_batched_env(c.env_id, len(configs))
-        probe = make_env(c.env_id)
+        d = num_objectives(c.env_id, c.env_kwargs)
+        check_num_preferences(c.eval_prefs, d, "eval_prefs", c.env_id)
+        self.env = make_batched_env(c.env_id, len(configs), env_kwargs=c.env_kwargs)
+        probe = make_env(c.env_id, c.env_kwargs)
         self.agent = build_agent(c, probe)
+        self.interface = env_interface(c.env_id, probe)  # recorded in config.json
         probe.close()
         self.fns = compiled_seeds(self.agent)
         self.act = compiled(self.agent)["act"]
@@ -292,7 +304,9 @@ class Trainer:
         jax.block_until_ready(self.state)  # pending updates are training time, not evaluation
         self._call("on_evaluation_start", i)
         if self.eval_env is None:
-            self.eval_env = make_batched_env(c.env_id, c.eval_prefs * c.eval_episodes)
+            self.eval_env = make_batched_env(
+                c.env_id, c.eval_prefs * c.eval_episodes, env_kwargs=c.env_kwargs
+            )
         state = seed_slice(self.state, i)
         front = functools.partial(
             evaluate_front,
@@ -487,7 +501,8 @@ def train_seeds(
     trainer = Trainer(configs, outs, progress, hooks)
     for s in trainer.seeds:
         if s.folder is not None:
-            s.folder.create(s.config.to_dict(), __version__)
+            extra = {INTERFACE_KEY: trainer.interface.to_dict()}
+            s.folder.create(s.config.to_dict(), __version__, extra=extra)
     return trainer.run()
 
 
@@ -544,7 +559,7 @@ def load_agent(run_dir: str | Path):
     """The config, agent and agent state of a run folder's latest checkpoint."""
     folder = RunFolder(run_dir)
     config = from_dict(folder.read_config())
-    env = make_env(config.env_id)
+    env = make_env(config.env_id, config.env_kwargs)
     agent = build_agent(config, env)
     env.close()
     arrays, meta = load_checkpoint(folder.checkpoint_path)

@@ -50,6 +50,7 @@ def evaluate_checkpoint(
         seed=seed,
         gamma=config.agent.gamma,
         progress=progress,
+        env_kwargs=config.env_kwargs,
     )
     record = {"step": step, **front.metrics()}
     RunFolder(run_dir).write_evaluation(

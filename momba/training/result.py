@@ -54,7 +54,7 @@ def finished_result(folder: RunFolder, config: Config, meta: dict[str, Any] | No
     """
     from momba.training.shapes import env_dimensions, parameter_counts
 
-    counts = parameter_counts(config.agent, env_dimensions(config.env_id))
+    counts = parameter_counts(config.agent, env_dimensions(config.env_id, config.env_kwargs))
     counts.pop("critic", None)
     front = None
     with contextlib.suppress(ValueError, OSError):

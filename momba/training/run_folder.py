@@ -303,6 +303,14 @@ class RunFolder:
             )
         return record["config"]
 
+    def read_extra(self, key: str) -> Any:
+        """A top-level key of ``config.json`` beside the config (:meth:`create`'s ``extra``).
+
+        Returns ``None`` when this folder's ``config.json`` has none (older folders).
+        """
+        self.read_config()  # the same one-line errors for a foreign folder
+        return json.loads(self.config_path.read_text()).get(key)
+
     # ------------------------------------------------------------------- state
     def state(self, steps: int | None = None) -> RunState:
         """Whether this folder holds no run yet, a started run or a finished one.

@@ -34,12 +34,11 @@ def env_dims(env) -> tuple[int, np.ndarray, np.ndarray, int]:
     return obs_dim, low, high, int(np.prod(reward_space.shape))
 
 
-def env_dimensions(env_id: str) -> EnvDims:
+def env_dimensions(env_id: str, env_kwargs: dict | None = None) -> EnvDims:
     """``(obs_dim, action_low, action_high, reward_dim)`` of ``env_id`` (built, then closed)."""
-    from momba.envs import make_env, validate_env_id
+    from momba.envs import make_env
 
-    validate_env_id(env_id)
-    env = make_env(env_id)
+    env = make_env(env_id, env_kwargs)
     try:
         obs_dim, low, high, d = env_dims(env)
     finally:

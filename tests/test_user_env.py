@@ -1,0 +1,184 @@
+"""A user's own env end to end: ``module:Env-v0`` ids, ``env_kwargs``, validation, the
+recorded env interface (tests/userenv_demo.py is the user's module)."""
+
+import json
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from momba.cli import main
+from momba.config import Config, EnvKwargs, from_dict, override
+from momba.envs import make_env, validate_env_id
+from momba.policy import load_policy
+
+USER_ID = "userenv_demo:momba-test/Point-v0"
+TINY = [
+    "--steps", "50", "--eval-every", "50", "--checkpoint-every", "50",
+    "--eval-prefs", "3", "--eval-episodes", "1", "--no-progress",
+    "--set", "learning_starts=1000", "--set", "buffer_size=1000",
+    "--set", "actor.width=8", "--set", "actor.blocks=1",
+    "--set", "critic.width=8", "--set", "critic.blocks=1", "--set", "num_atoms=11",
+]  # fmt: skip
+
+
+def _forget_user_module():
+    """As in a fresh process: the module is not imported and its id not registered."""
+    sys.modules.pop("userenv_demo", None)
+    gym.registry.pop("momba-test/Point-v0", None)
+
+
+@pytest.fixture(scope="module")
+def user_run(tmp_path_factory):
+    _forget_user_module()
+    out = tmp_path_factory.mktemp("user") / "run"
+    args = ["train", "--env", USER_ID, "--set", "env_kwargs.scale=10", "--out", str(out)]
+    assert main([*args, *TINY]) == 0
+    return out
+
+
+# ------------------------------------------------------------------------------ config
+def test_env_kwargs_is_a_config_field_that_old_configs_do_not_see():
+    plain = Config()
+    assert "env_kwargs" not in plain.to_dict()  # existing runs keep their config.json
+    assert from_dict(json.loads(plain.to_json())) == plain
+    c = override(plain, "env_kwargs.scale", "10")
+    c = override(c, "env_kwargs.name", "abc")
+    assert c.env_kwargs == {"scale": 10, "name": "abc"} and isinstance(c.env_kwargs, EnvKwargs)
+    assert json.loads(c.to_json())["env_kwargs"] == {"name": "abc", "scale": 10}
+    assert from_dict(c.to_dict()) == c and hash(from_dict(c.to_dict())) == hash(c)
+    assert override(plain, "env_kwargs", {"a": [1, 2]}).env_kwargs == {"a": [1, 2]}
+    assert plain.env_kwargs == {}  # override built a new one
+    with pytest.raises(ValueError, match=r"^env_kwargs\.1x is invalid; allowed: env_kwargs"):
+        override(plain, "env_kwargs.1x", "3")
+    with pytest.raises(ValueError, match=r"^env_kwargs=3 is invalid; allowed: a JSON object"):
+        override(plain, "env_kwargs", "3")
+    with pytest.raises(TypeError):
+        c.env_kwargs["scale"] = 1
+
+
+# --------------------------------------------------------------------------- validation
+class _Unbounded(gym.Env):
+    def __init__(self, action=None, observation=None):
+        self.action_space = action or spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float32)
+        self.observation_space = observation or spaces.Box(-1, 1, shape=(3,), dtype=np.float32)
+        self.reward_space = spaces.Box(-1, 1, shape=(2,), dtype=np.float32)
+
+
+def _register(name, **kwargs):
+    if name not in gym.registry:
+        gym.register(name, entry_point=lambda: _Unbounded(**kwargs), disable_env_checker=True)
+    return name
+
+
+@pytest.mark.parametrize(
+    ("env_id", "fragment"),
+    [
+        (_register("momba-test/Inf-v0"), "action bounds low=[-inf, -inf] high=[inf, inf]; "),
+        (
+            _register("momba-test/Discrete-v0", action=spaces.Discrete(3)),
+            "action space Discrete(3); momba needs a continuous (floating-point Box)",
+        ),
+        (
+            _register("momba-test/IntBox-v0", action=spaces.Box(-1, 1, (2,), np.int64)),
+            "momba needs a continuous (floating-point Box) action space",
+        ),
+        (
+            _register(
+                "momba-test/DictObs-v0",
+                action=spaces.Box(-1, 1, (2,), np.float32),
+                observation=spaces.Dict({"a": spaces.Discrete(2)}),
+            ),
+            "FlattenObservation",
+        ),
+        ("nosuchmodule_xyz:Env-v0", "module 'nosuchmodule_xyz' cannot be imported"),
+        ("json:Env-v0", "importing 'json' registered no 'Env-v0'"),
+    ],
+)
+def test_unusable_envs_are_refused_in_one_line(env_id, fragment, capsys, tmp_path):
+    with pytest.raises(ValueError) as info:
+        validate_env_id(env_id)
+    assert fragment in str(info.value) and "\n" not in str(info.value)
+    assert main(["train", "--env", env_id, "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert fragment in err and "\n" not in err and not (tmp_path / "run").exists()
+
+
+def test_a_keyword_the_env_does_not_take_is_one_line(capsys):
+    with pytest.raises(ValueError, match=r"cannot be built with keyword arguments \{'speed': 3\}"):
+        validate_env_id(USER_ID, {"speed": 3})
+    assert main(["train", "--env", USER_ID, "--set", "env_kwargs.speed=3", *TINY]) == 2
+    assert "env_kwargs.NAME=VALUE" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------- end to end
+def test_a_module_colon_id_trains_with_its_kwargs_and_records_the_interface(user_run):
+    record = json.loads((user_run / "config.json").read_text())
+    assert record["config"]["env_id"] == USER_ID
+    assert record["config"]["env_kwargs"] == {"scale": 10}
+    assert record["env_interface"] == {
+        "env_id": USER_ID,
+        "observation_shape": [2, 3],
+        "obs_dim": 6,
+        "action_shape": [2],
+        "action_dim": 2,
+        "action_low": [-2.0, -2.0],
+        "action_high": [2.0, 2.0],
+        "objectives": ["obj0", "obj1", "obj2"],
+        "reward_dim": 3,
+    }
+
+
+def test_load_policy_needs_no_env_and_flattens_observations(user_run, monkeypatch):
+    import momba.envs
+
+    def no_env(*args, **kwargs):
+        raise AssertionError("load_policy built the env")
+
+    monkeypatch.setattr(momba.envs, "make_env", no_env)
+    policy = load_policy(user_run)
+    assert (policy.obs_dim, policy.observation_shape, policy.action_dim) == (6, (2, 3), 2)
+    assert policy.objectives == ("obj0", "obj1", "obj2")
+    np.testing.assert_array_equal(policy.action_space.high, [2.0, 2.0])
+    obs = np.random.default_rng(0).normal(size=(4, 2, 3))
+    w = [0.2, 0.3, 0.5]
+    batch = policy.act(obs, w)
+    assert batch.shape == (4, 2)
+    np.testing.assert_array_equal(batch, policy.act(obs.reshape(4, 6), w))
+    np.testing.assert_array_equal(policy.act(obs[1], w), batch[1])
+    with pytest.raises(ValueError, match=r"allowed: \(6,\) or \(B, 6\) or \(2, 3\)"):
+        policy.act(np.zeros(5), w)
+
+
+def test_an_old_folder_without_the_interface_still_loads(user_run, tmp_path):
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(user_run, old)
+    record = json.loads((old / "config.json").read_text())
+    del record["env_interface"]
+    (old / "config.json").write_text(json.dumps(record))
+    a, b = load_policy(user_run), load_policy(old)  # b builds the env (with its env_kwargs)
+    assert a.interface == b.interface
+    obs = np.random.default_rng(1).normal(size=(3, 6))
+    np.testing.assert_array_equal(a.act(obs, [1, 0, 0]), b.act(obs, [1, 0, 0]))
+
+
+def test_the_env_kwargs_reach_every_rebuilt_env(user_run):
+    from momba.deploy.play import play
+
+    policy = load_policy(user_run)
+    front = policy.front()
+    i = 1
+    seed = policy.config.seed + i  # one episode per preference: the evaluator's reset seed
+    (episode,) = play(policy, front.preferences[i], episodes=1, seed=seed)
+    np.testing.assert_allclose(episode.returns, front.episode_returns[i, 0], rtol=1e-5)
+    plain = make_env(USER_ID)  # scale 1: the recorded returns are 10x these
+    obs, _ = plain.reset(seed=seed)
+    total = np.zeros(3)
+    for _ in range(episode.length):
+        obs, r, *_ = plain.step(policy.act(obs, front.preferences[i]))
+        total += r
+    np.testing.assert_allclose(10 * total, episode.returns, rtol=1e-4)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import re
 from pathlib import Path
 from typing import Any
 
@@ -96,16 +97,39 @@ class Front(FrontEvaluation):
         return self.episode_returns.std(axis=1)
 
 
-def read_front(run_dir: str | Path, objectives: tuple[str, ...] | None = None) -> Front:
-    """The last front stored under ``run_dir/fronts`` (a run folder of any algo).
+def read_front(
+    run_dir: str | Path,
+    objectives: tuple[str, ...] | None = None,
+    file: str | Path | None = None,
+) -> Front:
+    """The last front stored under ``run_dir/fronts`` (a run folder of any algo), or ``file``.
+
+    Args:
+        run_dir: the run folder.
+        objectives: the objective names (default ``obj0``, ``obj1``, ...).
+        file: another evaluation of the run instead, e.g. a re-evaluation written by
+            ``momba evaluate`` (``evaluations/step_<N>-p<P>-e<E>-s<S>.npz``); a relative
+            path is looked up in ``run_dir`` first, then in the working directory.
 
     Raises:
-        ValueError: one line, when the folder holds no evaluated front.
+        ValueError: one line, when the folder holds no evaluated front or ``file`` is not one.
     """
     from momba.training.run_folder import RunFolder
 
     folder = RunFolder(run_dir)
-    files = sorted(folder.fronts_dir.glob("step_*.npz"))
+    if file is not None:
+        path = Path(file)
+        if not path.is_absolute() and (folder.path / path).is_file():
+            path = folder.path / path
+        found = sorted(p.name for p in folder.evaluations_dir.glob("step_*.npz"))
+        if not path.is_file() or not re.match(r"step_\d+", path.name):
+            allowed = ", ".join(f"evaluations/{n}" for n in found) or "none (run momba evaluate)"
+            raise ValueError(
+                f"--from {file} is not an evaluation of {folder.path}; allowed: {allowed}"
+            )
+        files = [path]
+    else:
+        files = sorted(folder.fronts_dir.glob("step_*.npz"))
     if not files:
         raise ValueError(f"{folder.path} holds no evaluated front (no fronts/step_*.npz)")
     with np.load(files[-1]) as data:
@@ -122,7 +146,7 @@ def read_front(run_dir: str | Path, objectives: tuple[str, ...] | None = None) -
         discounted_returns=a.get("discounted_returns"),
         gamma=float(a["gamma"]) if "gamma" in a else None,
         seed=int(a["seed"]) if "seed" in a else 0,
-        step=int(files[-1].stem.removeprefix("step_")),
+        step=int(re.match(r"step_(\d+)", files[-1].name).group(1)),
         objectives=tuple(objectives) if objectives else tuple(f"obj{i}" for i in range(d)),
     )
 
@@ -375,6 +399,8 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
 
     path = Path(run_dir)
     folder = RunFolder(path)
+    if not path.exists():
+        folder.read_config()  # "does not exist", as momba evaluate says
     if not folder.config_path.is_file():
         raise ValueError(
             f"{path} is not a momba run folder (no config.json); allowed: a folder written by "

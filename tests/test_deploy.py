@@ -65,8 +65,66 @@ def test_pick_errors_are_one_line(trained_run, capsys):
     assert "jump=1e+06 is unsatisfiable" in err and f"{best:.6g}" in err
     assert main(["pick", str(trained_run), "--maximize", "height"]) == 2
     assert "allowed: forward, jump or an index 0..1" in capsys.readouterr().err
-    assert main(["pick", str(trained_run), "--weights", "0.5,0.6"]) == 2
-    assert "sums to 1.1" in capsys.readouterr().err
+    assert main(["pick", str(trained_run), "--weights", "0.5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "momba: error: --weights 0.5 has 1 weight(s); allowed: 2 comma-separated non-negative "
+        "numbers, one per objective (forward, jump), e.g. 0.5,0.5 (scaled to sum to 1)"
+    )
+    assert main(["pick", str(trained_run), "--weights", "0,0"]) == 2
+    assert "--weights 0,0 is invalid; allowed: 2 comma-separated" in capsys.readouterr().err
+    assert main(["pick", str(trained_run), "--maximize", "0", "--at-least", "jump=1"] + [
+        "--at-least", "1=-5"
+    ]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert "--at-least jump=-5 repeats jump (already jump=1); allowed: one bound" in err
+
+
+def test_pick_scales_weights_to_sum_to_1_and_says_so(trained_run, capsys):
+    raw = _stored_front(trained_run)
+    assert main(["pick", str(trained_run), "--weights", "0.5,0.6", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "--weights 0.5,0.6 scaled to sum to 1: 0.4545,0.5455" in captured.err
+    out = json.loads(captured.out)
+    np.testing.assert_allclose(out["rule"]["weights"], [5 / 11, 6 / 11])
+    assert out["index"] == int(np.argmax(raw["returns"] @ [0.5, 0.6]))
+    assert main(["pick", str(trained_run), "--weights", "0.3,0.7"]) == 0
+    assert "scaled" not in capsys.readouterr().err  # already on the simplex: no echo
+
+
+def test_pick_from_a_re_evaluation_and_warn_of_an_old_front(trained_run, tmp_path, capsys):
+    import shutil as sh
+
+    run = tmp_path / "run"
+    sh.copytree(trained_run, run)
+    raw = _stored_front(run)
+    other = dict(raw, returns=raw["returns"][::-1].copy())  # a front whose argmax differs
+    (run / "evaluations").mkdir()
+    np.savez(run / "evaluations" / "step_000000120-p5-e2-s0.npz", **other)
+    assert main(["pick", str(run), "--maximize", "forward", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "--from evaluations/step_000000120-p5-e2-s0.npz" in captured.err  # the hint
+    first = json.loads(captured.out)["index"]
+    args = ["pick", str(run), "--maximize", "forward", "--json"]
+    assert main([*args, "--from", "evaluations/step_000000120-p5-e2-s0.npz"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["index"] == 4 - first and captured.err == ""
+    assert main([*args, "--from", "nope.npz"]) == 2
+    err = capsys.readouterr().err
+    assert "--from nope.npz is not an evaluation of" in err
+    assert "allowed: evaluations/step_000000120-p5-e2-s0.npz" in err
+    (run / "fronts" / "step_000000120.npz").rename(run / "fronts" / "step_000000060.npz")
+    assert main(["pick", str(run), "--weights", "1,0"]) == 0
+    assert (
+        "warning: the front is of step 60 but the checkpoint that play and export load is of "
+        "step 120"
+    ) in capsys.readouterr().err
+
+
+def test_a_missing_run_folder_does_not_exist(tmp_path, capsys):
+    for command in (["pick", "--weights", "1,1"], ["play", "--pref", "1,1"]):
+        assert main([command[0], str(tmp_path / "nope"), *command[1:]]) == 2
+        assert f"{tmp_path / 'nope'} does not exist" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------------------ html

@@ -18,6 +18,9 @@ def _size(text: str) -> tuple[int, int]:
     return int(width), int(height)
 
 
+_RUN_HELP = "a run folder written by momba train (for a --seeds run: one seed_<k> folder)"
+
+
 def add_parsers(sub) -> None:
     """Register ``pick``, ``play`` and ``export`` on ``sub`` (from ``add_subparsers``)."""
     p = sub.add_parser(
@@ -26,11 +29,19 @@ def add_parsers(sub) -> None:
         description="Choose one point of the run's last evaluated front, by the weights of a "
         "linear utility (the point maximising w.J) or by maximising one objective subject to "
         "lower bounds on others, and print its preference and mean +- std vector return. "
+        "The choice is made among the evaluated points only (the training's evaluation "
+        "preferences, or a `momba evaluate` re-evaluation with --from); nothing is re-run, "
+        "and each point's returns are means over a few evaluation episodes (the run's "
+        "eval_episodes, 5 by default), so close scores may swap on a re-run. "
         "Objectives are named as in the task (e.g. forward, energy) or by index.",
     )
-    p.add_argument("run_dir", type=Path, metavar="RUN")
+    p.add_argument("run_dir", type=Path, metavar="RUN", help=_RUN_HELP)
     rule = p.add_mutually_exclusive_group(required=True)
-    rule.add_argument("--weights", metavar="W", help="utility weights, e.g. 0.3,0.7")
+    rule.add_argument(
+        "--weights",
+        metavar="W",
+        help="non-negative utility weights, one per objective, e.g. 0.3,0.7 (scaled to sum to 1)",
+    )
     rule.add_argument("--maximize", metavar="OBJ", help="objective to maximise (name or index)")
     p.add_argument(
         "--at-least",
@@ -38,6 +49,16 @@ def add_parsers(sub) -> None:
         default=[],
         metavar="OBJ=VALUE",
         help="lower bound on an objective's mean return (with --maximize; repeatable)",
+    )
+    p.add_argument(
+        "--from",
+        dest="source",
+        type=Path,
+        default=None,
+        metavar="FILE.npz",
+        help="pick from this evaluation instead of the last training evaluation, e.g. a "
+        "re-evaluation evaluations/step_<N>-p<P>-e<E>-s<S>.npz written by momba evaluate "
+        "(relative to RUN)",
     )
     p.add_argument("--json", action="store_true", help="print the choice as JSON")
     p.add_argument("--html", type=Path, metavar="OUT.html", help="write the interactive front")
@@ -49,9 +70,14 @@ def add_parsers(sub) -> None:
         "print each episode's vector return; --video records the episodes offscreen (MP4, or "
         "GIF for a .gif path or without imageio-ffmpeg).",
     )
-    p.add_argument("run_dir", type=Path, metavar="RUN")
+    p.add_argument("run_dir", type=Path, metavar="RUN", help=_RUN_HELP)
     which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--pref", metavar="W", help="preference, e.g. 0.3,0.7")
+    which.add_argument(
+        "--pref",
+        metavar="W",
+        help="preference: non-negative weights, one per objective, e.g. 0.3,0.7 (scaled to "
+        "sum to 1)",
+    )
     which.add_argument(
         "--along-front",
         type=int,
@@ -59,7 +85,9 @@ def add_parsers(sub) -> None:
         help="play K preferences spread over the simplex, one after another",
     )
     p.add_argument("--episodes", type=int, default=3, help="episodes per preference (default 3)")
-    p.add_argument("--seed", type=int, default=0, help="episode e is reset with seed + e")
+    p.add_argument(
+        "--seed", type=int, default=0, help="episode e is reset with seed + e (default 0)"
+    )
     p.add_argument("--video", type=Path, metavar="OUT.mp4", help="record to an .mp4 or .gif")
     p.add_argument(
         "--size", type=_size, default=(480, 480), metavar="WxH", help="frame size (480x480)"
@@ -75,8 +103,14 @@ def add_parsers(sub) -> None:
         "(B, d) float32, output action (B, |A|). The file is checked against Policy.act in "
         "onnxruntime on random inputs.",
     )
-    p.add_argument("run_dir", type=Path, metavar="RUN")
-    p.add_argument("--out", type=Path, required=True, metavar="FILE.onnx")
+    p.add_argument("run_dir", type=Path, metavar="RUN", help=_RUN_HELP)
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="FILE.onnx",
+        help="the ONNX file to write (its policy card FILE.json beside it)",
+    )
     p.add_argument("--samples", type=int, default=1000, help="random inputs checked (1000)")
     p.add_argument("--step", type=int, default=None, help="checkpoint step (default latest)")
 
@@ -87,6 +121,8 @@ def _run_objectives(run_dir: Path) -> tuple[str, tuple[str, ...], int]:
     from momba.training.run_folder import RunFolder
 
     folder = RunFolder(run_dir)
+    if not run_dir.exists():
+        folder.read_config()  # "does not exist", as momba evaluate says
     if not folder.config_path.is_file():
         seeds = sorted(run_dir.glob("seed_*/config.json"))
         hint = f" (it holds seed runs, e.g. {seeds[0].parent})" if seeds else ""
@@ -99,14 +135,51 @@ def _run_objectives(run_dir: Path) -> tuple[str, tuple[str, ...], int]:
     return env_id, objective_names(env_id, d), d
 
 
+def _step_notes(run_dir: Path, front_step: int, source: Path | None) -> list[str]:
+    """Warnings for a front that is not of the checkpoint's step, and re-evaluations not used."""
+    from momba.training.checkpoint import read_checkpoint_meta
+    from momba.training.run_folder import RunFolder
+
+    folder = RunFolder(run_dir)
+    notes = []
+    if folder.checkpoint_path.is_file():
+        kept = int(read_checkpoint_meta(folder.checkpoint_path).get("step", front_step))
+        if kept != front_step:
+            notes.append(
+                f"momba: warning: the front is of step {front_step} but the checkpoint that "
+                f"play and export load is of step {kept}; re-evaluate it with `momba evaluate "
+                f"{run_dir}` and pick --from the file it writes"
+            )
+    found = sorted(folder.evaluations_dir.glob("step_*.npz"))
+    if source is None and found:
+        notes.append(
+            f"momba: note: {run_dir} holds {len(found)} re-evaluation(s); pick from one with "
+            f"--from evaluations/{found[-1].name}"
+        )
+    return notes
+
+
 def cmd_pick(args: argparse.Namespace) -> int:
     """``momba pick``."""
-    from momba.deploy.pick import pick
+    from momba.deploy.pick import normalised_note, parse_weights, pick
     from momba.policy import read_front
 
-    env_id, names, _ = _run_objectives(args.run_dir)
-    front = read_front(args.run_dir, names)
-    choice = pick(front, weights=args.weights, maximize=args.maximize, at_least=args.at_least)
+    env_id, names, d = _run_objectives(args.run_dir)
+    front = read_front(args.run_dir, names, file=args.source)
+    if front.returns.shape[1] != d:
+        raise ValueError(
+            f"--from {args.source} has {front.returns.shape[1]} objectives; allowed: an "
+            f"evaluation of this run ({d} objectives)"
+        )
+    weights = None
+    if args.weights is not None:
+        weights = parse_weights(args.weights, d, "--weights", names)
+        note = normalised_note(args.weights, weights, "--weights")
+        if note:
+            print(f"momba: {note}", file=sys.stderr)
+    for line in _step_notes(args.run_dir, front.step, args.source):
+        print(line, file=sys.stderr)
+    choice = pick(front, weights=weights, maximize=args.maximize, at_least=args.at_least)
     if args.html is not None:
         from momba.deploy.html import write_front_html
 
@@ -121,7 +194,7 @@ def cmd_pick(args: argparse.Namespace) -> int:
 
 def cmd_play(args: argparse.Namespace) -> int:
     """``momba play``."""
-    from momba.deploy.pick import parse_weights
+    from momba.deploy.pick import normalised_note, parse_weights
     from momba.deploy.play import along_front, describe, play
     from momba.policy import load_policy
 
@@ -129,7 +202,10 @@ def cmd_play(args: argparse.Namespace) -> int:
     if args.along_front is not None:
         prefs = along_front(policy.reward_dim, args.along_front)
     else:
-        prefs = parse_weights(args.pref, policy.reward_dim)[None, :]
+        prefs = parse_weights(args.pref, policy.reward_dim, "--pref", policy.objectives)[None, :]
+        note = normalised_note(args.pref, prefs[0], "--pref")
+        if note:
+            print(f"momba: {note}", file=sys.stderr)
     episodes = play(
         policy,
         prefs,

@@ -4,6 +4,8 @@ Two rules, both over the stored evaluation (``fronts/step_*.npz``; nothing is re
 
 * **weights** ``w``: the point with the largest linear utility ``wᵀ J`` of its mean
   vector return ``J`` (the best trade-off under that utility among the evaluated ones);
+  any non-negative weights are accepted and scaled to sum to 1 (the argmax does not
+  depend on their scale);
 * **maximize** objective ``i`` subject to ``J_j >= v_j`` for each ``--at-least j=v``.
 
 Ties go to the first point in the front's order. The chosen point's *preference*
@@ -97,19 +99,61 @@ def objective_index(name: str | int, objectives: Sequence[str]) -> int:
     raise ValueError(f"objective {text!r} is unknown; allowed: {allowed}")
 
 
-def parse_weights(text: str | Sequence[float], d: int) -> np.ndarray:
-    """``"0.3,0.7"`` (or a sequence) as a ``(d,)`` preference on the simplex."""
-    if isinstance(text, str):
-        try:
+def parse_weights(
+    text: str | Sequence[float],
+    d: int,
+    flag: str = "--weights",
+    objectives: Sequence[str] | None = None,
+) -> np.ndarray:
+    """``"0.3,0.7"`` (or a sequence) as a ``(d,)`` preference, scaled to sum to 1.
+
+    Any non-negative weights with a positive sum are accepted and divided by their sum
+    (``0.33,0.33,0.33`` and ``1,1,1`` both mean ``1/3`` each): a linear utility's argmax
+    does not depend on the weights' scale, and the policy is conditioned on the simplex.
+
+    Args:
+        text: comma-separated weights, or a sequence of numbers.
+        d: the number of objectives.
+        flag: the flag the message names (``--weights``, ``--pref``).
+        objectives: the objective names, for the message.
+
+    Raises:
+        ValueError: one line naming ``flag`` and its value, for a wrong count, a
+            non-number, a negative or non-finite weight, or an all-zero sum.
+    """
+    shown = text if isinstance(text, str) else ",".join(str(x) for x in text)
+    names = f" ({', '.join(objectives)})" if objectives else ""
+    allowed = (
+        f"allowed: {d} comma-separated non-negative numbers, one per objective{names}, e.g. "
+        + ",".join([f"{1 / d:.3g}"] * d)
+        + " (scaled to sum to 1)"
+    )
+    try:
+        if isinstance(text, str):
             values = [float(x) for x in text.split(",") if x.strip()]
-        except ValueError:
-            raise ValueError(
-                f"weights {text!r} are invalid; allowed: {d} comma-separated numbers, e.g. "
-                + ",".join([f"{1 / d:.3g}"] * d)
-            ) from None
-    else:
-        values = [float(x) for x in text]
-    return check_preferences(values, d, atol=1e-6, dtype=np.float64)[0]
+        else:
+            values = [float(x) for x in text]
+    except (TypeError, ValueError):
+        raise ValueError(f"{flag} {shown} is invalid; {allowed}") from None
+    if len(values) != d:
+        raise ValueError(f"{flag} {shown} has {len(values)} weight(s); {allowed}")
+    w = np.asarray(values, np.float64)
+    if not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
+        raise ValueError(f"{flag} {shown} is invalid; {allowed}, not all 0")
+    return check_preferences(w / w.sum(), d, dtype=np.float64)[0]
+
+
+def normalised_note(text: str | Sequence[float], w: np.ndarray, flag: str) -> str | None:
+    """The line that echoes weights scaled to sum to 1, or ``None`` when they already did."""
+    given = np.asarray(
+        [float(x) for x in (text.split(",") if isinstance(text, str) else text) if str(x).strip()],
+        np.float64,
+    )
+    if abs(given.sum() - 1.0) <= 1e-6:
+        return None
+    return f"{flag} {','.join(f'{x:g}' for x in given)} scaled to sum to 1: " + ",".join(
+        f"{x:.4g}" for x in w
+    )
 
 
 def parse_constraint(text: str, objectives: Sequence[str]) -> tuple[int, float]:
@@ -135,7 +179,8 @@ def pick(
     Args:
         front: the run's front (:meth:`momba.policy.Policy.front` or
             :func:`momba.policy.read_front`).
-        weights: utility weights on the simplex (``"0.3,0.7"`` or a sequence).
+        weights: non-negative utility weights (``"0.3,0.7"`` or a sequence), scaled to
+            sum to 1 (:func:`parse_weights`).
         maximize: an objective name or index.
         at_least: lower bounds on mean returns, ``"name=value"`` strings or
             ``(objective, value)`` pairs; only with ``maximize``.
@@ -172,6 +217,14 @@ def pick(
             else (objective_index(c[0], names), float(c[1]))
             for c in at_least
         ]
+        seen: dict[int, float] = {}
+        for j, bound in bounds:
+            if j in seen:
+                raise ValueError(
+                    f"--at-least {names[j]}={bound:g} repeats {names[j]} (already "
+                    f"{names[j]}={seen[j]:g}); allowed: one bound per objective"
+                )
+            seen[j] = bound
         ok = finite.copy()
         for j, bound in bounds:
             now = ok & (returns[:, j] >= bound)

@@ -194,6 +194,15 @@ class Config:
         """The config as indented JSON."""
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
 
+    def digest(self) -> str:
+        """A short hash of the config (the first 16 hex digits of SHA-256 of :meth:`to_json`).
+
+        Two configs have the same digest exactly when their ``config.json`` records are equal.
+        """
+        import hashlib
+
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
     def validate(self) -> Config:
         """Check value ranges; raise a one-line ``ValueError`` naming the bad field."""
         positive = {

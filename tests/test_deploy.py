@@ -9,6 +9,7 @@ import textwrap
 import numpy as np
 import pytest
 
+import momba
 from momba.cli import main
 from momba.deploy.html import front_html
 from momba.deploy.pick import pick
@@ -262,13 +263,52 @@ def test_onnx_export_matches_jax_and_runs_without_jax(trained_run, tmp_path, cap
         data = np.load({str(tmp_path / "inputs.npz")!r})
         action = session.run(["action"], {{"obs": data["obs"], "preference": data["preference"]}})
         np.save({str(tmp_path / "action.npy")!r}, action[0])
+        meta = session.get_modelmeta().custom_metadata_map  # what a C++/JS user reads too
+        with open({str(tmp_path / "meta.json")!r}, "w") as f:
+            json.dump(meta, f)
         assert "jax" not in sys.modules and "momba" not in sys.modules
         """
     )
-    subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path)
+    subprocess.run([sys.executable, "-c", "import json\n" + script], check=True, cwd=tmp_path)
     action = np.load(tmp_path / "action.npy")
     assert action.shape == (257, 3)
     np.testing.assert_allclose(action, policy.act(obs, prefs), rtol=0, atol=1e-5)
+    # self-describing: metadata_props and the policy card beside the file
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    assert meta["momba.env_id"] == "momba/Hopper-v4"
+    assert json.loads(meta["momba.objectives"]) == ["forward", "jump"]
+    assert json.loads(meta["momba.obs_dim"]) == 11 and json.loads(meta["momba.action_dim"]) == 3
+    assert json.loads(meta["momba.action_high"]) == [2.0, 2.0, 4.0]
+    assert json.loads(meta["momba.preference_dim"]) == 2
+    assert json.loads(meta["momba.training_step"]) == 120
+    assert meta["momba.config_digest"] == policy.config.digest()
+    assert "no check, no renormalisation" in meta["momba.preference"]
+    assert meta["momba.momba_version"] == momba.__version__
+    card = json.loads((tmp_path / "policy.json").read_text())
+    assert "policy card " + str(tmp_path / "policy.json") in line
+    raw = _stored_front(trained_run)
+    assert card["env_id"] == "momba/Hopper-v4" and card["front"]["step"] == 120
+    assert card["front"]["episodes"] == 2 and len(card["front"]["points"]) == 5
+    point = card["front"]["points"][3]
+    np.testing.assert_allclose(point["preference"], raw["preferences"][3])
+    np.testing.assert_allclose(point["mean"], raw["returns"][3])
+    np.testing.assert_allclose(point["std"], raw["episode_returns"][3].std(axis=0))
+
+
+def test_unwritable_outputs_are_refused_before_any_work(trained_run, tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    bad = blocker / "sub" / "p.onnx"
+    assert main(["export", str(trained_run), "--out", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        f"momba: error: --out {bad} cannot be written: {blocker} is a file, not a folder; "
+        "allowed: a file path under a writable folder"
+    )
+    assert main(["export", str(trained_run), "--out", str(tmp_path)]) == 2
+    assert f"--out {tmp_path} is a folder; allowed: a writable file path" in (
+        capsys.readouterr().err
+    )
 
 
 def test_report_writes_an_interactive_front(trained_run, tmp_path):

@@ -224,16 +224,19 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """``momba export``."""
-    from momba.deploy.export import export_onnx
+    from momba.deploy.export import card_path, export_onnx
     from momba.policy import load_policy
+    from momba.training.files import check_writable
 
+    check_writable(args.out, "--out")  # before the policy is loaded and converted
+    check_writable(card_path(args.out), "--out (its policy card)")
     policy = load_policy(args.run_dir, step=args.step)
     check = export_onnx(policy, args.out, samples=args.samples)
     print(
         f"wrote {check.path}: obs (B, {policy.obs_dim}) float32, preference "
         f"(B, {policy.reward_dim}) float32 -> action (B, {policy.action_dim}); max |onnx - "
         f"Policy.act| over {check.samples} random inputs: {check.max_abs_diff:.3g} "
-        f"(allowed {check.tolerance:g})"
+        f"(allowed {check.tolerance:g}); policy card {card_path(check.path)}"
     )
     return 0
 

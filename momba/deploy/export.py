@@ -5,8 +5,21 @@ parameters baked in as constants: observation normalisation with the frozen
 running statistics, the actor on ``[x̂, ω]``, ``tanh`` of the mean, and the
 rescaling to the env's action bounds.
 
-* inputs: ``obs`` ``(B, obs_dim)`` float32 and ``preference`` ``(B, d)`` float32;
+* inputs: ``obs`` ``(B, obs_dim)`` float32 (observations flattened in C order) and
+  ``preference`` ``(B, d)`` float32;
 * output: ``action`` ``(B, |A|)`` float32; ``B`` is a dynamic dimension.
+
+The graph feeds the preference to the actor as it is: it neither checks nor renormalises
+it. The policy was trained on the simplex (non-negative weights summing to 1), so scale
+a preference to sum to 1 before feeding it; off the simplex the actions are untrained
+extrapolation (still within the action bounds, as the tanh and rescaling bound them).
+
+The model is self-describing: its ``metadata_props`` (:func:`policy_metadata`) hold the
+env id, objective names, observation and action dimensions and bounds, preference
+dimension, training step, momba version and config digest, and :func:`export_onnx`
+writes a policy card ``<name>.json`` beside it with the same plus the evaluated front
+(each evaluated preference with the mean and std of every objective's return), so a
+user can choose ω without momba.
 
 The exporter is jax2onnx (maintained, converts JAX's primitives directly, no
 TensorFlow or PyTorch in between). The function is first traced to a jaxpr with
@@ -20,7 +33,9 @@ export the model runs in onnxruntime on random inputs and is compared with
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -82,9 +97,86 @@ def onnx_model(policy: Policy):
         f"momba deterministic policy: {policy.env_id}, step {policy.step}, objectives "
         f"{', '.join(policy.objectives)}; inputs obs (B, {policy.obs_dim}) and preference "
         f"(B, {policy.reward_dim}) float32 (preference on the simplex); output action "
-        f"(B, {policy.action_dim}) in the env's bounds"
+        f"(B, {policy.action_dim}) in the env's bounds; see metadata_props momba.*"
     )
+    import onnx
+
+    onnx.helper.set_model_props(model, policy_metadata(policy))
     return model
+
+
+#: What the graph does with a preference off the simplex (recorded in the metadata).
+PREFERENCE_RULE = (
+    "non-negative weights summing to 1, one per objective in the order of momba.objectives; "
+    "the graph uses the preference as given (no check, no renormalisation): divide it by its "
+    "sum first"
+)
+
+
+def _described(policy: Policy) -> dict[str, Any]:
+    """What the model's metadata says about it, as JSON values (keys without ``momba.``)."""
+    from momba import __version__
+
+    i = policy.interface
+    return {
+        "env_id": policy.env_id,
+        "env_kwargs": dict(policy.config.env_kwargs),
+        "objectives": list(policy.objectives),
+        "observation_shape": list(i.observation_shape),
+        "obs_dim": policy.obs_dim,
+        "action_dim": policy.action_dim,
+        "action_low": list(i.action_low),
+        "action_high": list(i.action_high),
+        "preference_dim": policy.reward_dim,
+        "preference": PREFERENCE_RULE,
+        "training_step": policy.step,
+        "momba_version": __version__,
+        "config_digest": policy.config.digest(),
+        "inputs": "obs (B, obs_dim) float32, preference (B, preference_dim) float32",
+        "outputs": "action (B, action_dim) float32 within [action_low, action_high]",
+    }
+
+
+def policy_metadata(policy: Policy) -> dict[str, str]:
+    """The ``metadata_props`` of the exported model: ``momba.<name>`` keys, string values.
+
+    Strings are stored as they are; lists, numbers and objects as JSON (``json.loads``
+    reads them back).
+    """
+    return {
+        f"momba.{k}": v if isinstance(v, str) else json.dumps(v)
+        for k, v in _described(policy).items()
+    }
+
+
+def policy_card(policy: Policy) -> dict[str, Any]:
+    """The sidecar ``<name>.json``: the metadata's values plus the evaluated front.
+
+    ``front.points`` lists every evaluated preference with the mean and std (ddof 0, over
+    ``front.episodes`` episodes) of each objective's undiscounted return; ``front`` is
+    ``None`` for a run without an evaluation.
+    """
+    card: dict[str, Any] = _described(policy)
+    try:
+        front = policy.front()
+    except ValueError:
+        card["front"] = None
+        return card
+    card["front"] = {
+        "step": front.step,
+        "episodes": int(front.episode_returns.shape[1]),
+        "objectives": list(policy.objectives),
+        "points": [
+            {"preference": w.tolist(), "mean": m.tolist(), "std": s.tolist()}
+            for w, m, s in zip(front.preferences, front.returns, front.std, strict=True)
+        ],
+    }
+    return card
+
+
+def card_path(out: str | Path) -> Path:
+    """The policy card's path beside the ONNX file: ``policy.onnx`` -> ``policy.json``."""
+    return Path(out).with_suffix(".json")
 
 
 def random_inputs(policy: Policy, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -112,6 +204,8 @@ def run_onnx(path: str | Path, obs: np.ndarray, preference: np.ndarray) -> np.nd
 def export_onnx(policy: Policy, out: str | Path, samples: int = 1000, seed: int = 0) -> ExportCheck:
     """Write ``policy``'s deterministic actor to ``out`` and check it in onnxruntime.
 
+    The policy card (:func:`policy_card`) is written beside it (:func:`card_path`).
+
     Args:
         policy: from :func:`momba.load_policy`.
         out: the ``.onnx`` file to write (parents created).
@@ -127,6 +221,10 @@ def export_onnx(policy: Policy, out: str | Path, samples: int = 1000, seed: int 
     """
     if not isinstance(samples, int) or samples < 1:
         raise ValueError(f"samples={samples!r} is invalid; allowed: an integer >= 1")
+    from momba.training.files import atomic_write, check_writable
+
+    check_writable(out, "--out")
+    check_writable(card_path(out), "--out (its policy card)")
     model = onnx_model(policy)  # names the deploy extra if it is missing
     import onnx
 
@@ -142,4 +240,7 @@ def export_onnx(policy: Policy, out: str | Path, samples: int = 1000, seed: int 
             f"the exported model differs from Policy.act by {diff:.3g} on {samples} random "
             f"inputs; allowed: at most {TOLERANCE:g} (nothing written)"
         )
+    card = policy_card(policy)
+    card["onnx"] = {"file": out.name, "max_abs_diff": diff, "samples": samples}
+    atomic_write(card_path(out), (json.dumps(card, indent=2) + "\n").encode())
     return ExportCheck(out, samples, diff, TOLERANCE)

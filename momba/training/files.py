@@ -42,3 +42,48 @@ def atomic_savez(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write(path, buf.getvalue())
+
+
+def check_writable(path: str | Path, flag: str, directory: bool = False) -> Path:
+    """Check, before any work starts, that ``path`` can be written; create nothing.
+
+    The path may not exist yet: its nearest existing ancestor must then be a folder this
+    process may write into (parents are created at write time).
+
+    Args:
+        path: the output file (or folder, with ``directory``).
+        flag: the flag that gave it, for the message (``--out``, ``--video``, ...).
+        directory: ``path`` is a folder to create or fill, not a file.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        ValueError: one line naming ``flag``, the path and the reason.
+    """
+    path = Path(path)
+    if path.exists():
+        if path.is_dir() != directory:
+            kind = "a folder" if path.is_dir() else "a file"
+            raise ValueError(f"{flag} {path} is {kind}; allowed: a writable {_kind(directory)}")
+        if not os.access(path, os.W_OK):
+            raise ValueError(f"{flag} {path} is not writable; allowed: a writable path")
+        return path
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ValueError(
+            f"{flag} {path} cannot be written: {ancestor} is a file, not a folder; allowed: "
+            f"a {_kind(directory)} under a writable folder"
+        )
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ValueError(
+            f"{flag} {path} cannot be written: {ancestor} is not writable; allowed: a "
+            f"{_kind(directory)} under a writable folder"
+        )
+    return path
+
+
+def _kind(directory: bool) -> str:
+    return "folder" if directory else "file path"

@@ -208,3 +208,59 @@ def test_every_preset(tmp_path):
     for name in presets():
         momba.train(_tiny_preset(name, steps=10), tmp_path / name, progress=False)
         _reproduces_its_front(tmp_path / name)
+
+
+# ------------------------------------------------------------------- adapters (SB3, MORL)
+def test_policy_at_w_goes_through_sb3_evaluate_policy_on_linear_reward(trained_run):
+    from mo_gymnasium.wrappers import LinearReward
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from momba.deploy.play import play
+    from momba.envs import make_env
+
+    policy = load_policy(trained_run)
+    w = np.array([0.3, 0.7], np.float32)
+    fixed = policy.at(w)
+    assert fixed.observation_space.shape == (11,) and fixed.action_space == policy.action_space
+    obs = np.random.default_rng(0).normal(size=(4, 11))
+    action, state = fixed.predict(obs, state=None, episode_start=np.ones(4, bool))
+    assert state is None and action.shape == (4, 3)
+    np.testing.assert_array_equal(action, policy.act(obs, w))
+    venv = DummyVecEnv([lambda: LinearReward(make_env("momba/Hopper-v4"), weight=w)])
+    venv.seed(7)
+    rewards, lengths = evaluate_policy(
+        fixed, venv, n_eval_episodes=1, return_episode_rewards=True, warn=False
+    )
+    (episode,) = play(policy, w, episodes=1, seed=7)
+    assert lengths == [episode.length]
+    assert rewards[0] == pytest.approx(float(episode.returns @ w), rel=1e-5)
+    with pytest.raises(ValueError, match="allowed: one preference of 2 weights"):
+        policy.at([[0.5, 0.5], [1.0, 0.0]])
+
+
+def test_policy_eval_goes_through_morl_baselines_policy_evaluation_mo(trained_run):
+    from morl_baselines.common.evaluation import policy_evaluation_mo
+
+    from momba.envs import make_env
+
+    policy = load_policy(trained_run)
+    w = np.array([0.6, 0.4])
+    env = make_env("momba/Hopper-v4")
+    env.reset(seed=11)  # eval_mo resets without a seed: the episodes continue this stream
+    scalar, disc_scalar, vec, disc_vec = policy_evaluation_mo(policy, env, w, rep=2)
+    by_hand = make_env("momba/Hopper-v4")
+    by_hand.reset(seed=11)
+    totals, discounted = [], []
+    for _ in range(2):
+        o, _ = by_hand.reset()
+        total, disc, g, done = np.zeros(2), np.zeros(2), 1.0, False
+        while not done:
+            o, r, term, trunc, _ = by_hand.step(policy.act(o, w))
+            total, disc, g, done = total + r, disc + g * r, g * policy.gamma, term or trunc
+        totals.append(total)
+        discounted.append(disc)
+    np.testing.assert_allclose(vec, np.mean(totals, axis=0), rtol=1e-6)
+    np.testing.assert_allclose(disc_vec, np.mean(discounted, axis=0), rtol=1e-6)
+    assert scalar == pytest.approx(float(np.mean(totals, axis=0) @ w))
+    assert policy.gamma == 0.99 and vec[0] != disc_vec[0]

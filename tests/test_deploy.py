@@ -344,3 +344,40 @@ def test_a_missing_extra_is_a_one_line_install_hint(trained_run, tmp_path, monke
     video = ["--video", str(tmp_path / "v.mp4"), "--max-steps", "2", "--episodes", "1"]
     assert main(["play", str(trained_run), "--pref", "0.5,0.5", *video]) == 2
     assert 'pip install "momba[video]"' in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")
+def test_a_video_larger_than_mujocos_default_buffer(trained_run, tmp_path, capsys):
+    import imageio.v3 as iio
+
+    video = tmp_path / "big.mp4"  # 700x500 > MuJoCo's default 640x480 offscreen buffer
+    args = ["play", str(trained_run), "--pref", "1,0", "--episodes", "1", "--max-steps", "1"]
+    assert main([*args, "--video", str(video), "--size", "700x500"]) == 0
+    assert f"video: {video} (1 frames, 700x500)" in capsys.readouterr().out
+    assert iio.imread(video).shape == (1, 500, 700, 3)
+
+
+def test_video_paths_are_checked_first_and_the_fallback_is_named(
+    trained_run, tmp_path, monkeypatch, capsys
+):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    args = ["play", str(trained_run), "--pref", "1,0", "--episodes", "1", "--max-steps", "2"]
+    assert main([*args, "--video", str(blocker / "v.mp4")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"momba: error: --video {blocker / 'v.mp4'} cannot be written")
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # as without imageio-ffmpeg
+    assert main([*args, "--video", str(tmp_path / "h3.mp4"), "--size", "32x32"]) == 0
+    captured = capsys.readouterr()
+    assert f"video: {tmp_path / 'h3.gif'} (2 frames, 32x32)" in captured.out
+    assert 'pip install -e ".[video]"' in captured.err
+    assert (tmp_path / "h3.gif").stat().st_size > 0 and not (tmp_path / "h3.mp4").exists()
+
+
+def test_a_render_error_names_its_cause():
+    from momba.deploy.play import _render_error
+
+    gl = str(_render_error(RuntimeError("gladLoadGL error: failed to create EGL context")))
+    assert "apt-get install libegl1" in gl
+    other = str(_render_error(ValueError("frame buffer too small")))
+    assert other == "rendering the env failed: ValueError: frame buffer too small"

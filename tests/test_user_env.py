@@ -182,3 +182,20 @@ def test_the_env_kwargs_reach_every_rebuilt_env(user_run):
         obs, r, *_ = plain.step(policy.act(obs, front.preferences[i]))
         total += r
     np.testing.assert_allclose(10 * total, episode.returns, rtol=1e-4)
+
+
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")
+def test_play_records_an_env_that_takes_no_frame_size(user_run, tmp_path, capsys):
+    import imageio.v3 as iio
+
+    args = ["play", str(user_run), "--pref", "1,1,2", "--episodes", "1", "--max-steps", "4"]
+    assert main([*args, "--video", str(tmp_path / "own.gif")]) == 0
+    captured = capsys.readouterr()
+    assert "--pref 1,1,2 scaled to sum to 1: 0.25,0.25,0.5" in captured.err
+    assert "preference (0.25, 0.25, 0.5)" in captured.out
+    assert "(4 frames, 32x32)" in captured.out
+    # the env's own frames (a GIF may merge identical frames, so only their size is checked)
+    assert iio.imread(tmp_path / "own.gif").shape[1:] == (32, 32, 3)
+    assert main([*args, "--video", str(tmp_path / "big.mp4"), "--size", "64x48"]) == 0
+    assert "(4 frames, 64x48)" in capsys.readouterr().out
+    assert iio.imread(tmp_path / "big.mp4").shape == (4, 48, 64, 3)  # scaled to --size

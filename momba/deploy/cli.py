@@ -90,7 +90,12 @@ def add_parsers(sub) -> None:
     )
     p.add_argument("--video", type=Path, metavar="OUT.mp4", help="record to an .mp4 or .gif")
     p.add_argument(
-        "--size", type=_size, default=(480, 480), metavar="WxH", help="frame size (480x480)"
+        "--size",
+        type=_size,
+        default=None,
+        metavar="WxH",
+        help="frame size (default 480x480 for envs that take width/height, like momba's; "
+        "other envs' frames keep their own size, or are scaled to --size)",
     )
     p.add_argument("--max-steps", type=int, default=None, help="cut episodes after N steps")
     p.add_argument("--step", type=int, default=None, help="checkpoint step (default latest)")
@@ -195,9 +200,12 @@ def cmd_pick(args: argparse.Namespace) -> int:
 def cmd_play(args: argparse.Namespace) -> int:
     """``momba play``."""
     from momba.deploy.pick import normalised_note, parse_weights
-    from momba.deploy.play import along_front, describe, play
+    from momba.deploy.play import along_front, describe, play, video_file
     from momba.policy import load_policy
+    from momba.training.files import check_writable
 
+    if args.video is not None:  # before the policy is loaded or an episode is rendered
+        check_writable(video_file(args.video), "--video")
     policy = load_policy(args.run_dir, step=args.step)
     if args.along_front is not None:
         prefs = along_front(policy.reward_dim, args.along_front)
@@ -218,7 +226,9 @@ def cmd_play(args: argparse.Namespace) -> int:
     )
     if args.video is not None:
         frames = sum(e.frames for e in episodes)
-        print(f"video: {args.video} ({frames} frames, {args.size[0]}x{args.size[1]})")
+        shape = next((e.frame_size for e in episodes if e.frame_size), None)
+        size = f", {shape[0]}x{shape[1]}" if shape else ""
+        print(f"video: {video_file(args.video)} ({frames} frames{size})")
     return 0
 
 

@@ -39,6 +39,7 @@ class Episode:
         returns: ``(d,)`` undiscounted vector return.
         length: number of steps.
         frames: frames written to the video (0 without one).
+        frame_size: ``(width, height)`` of the written frames, or ``None`` without video.
     """
 
     preference: np.ndarray
@@ -46,27 +47,36 @@ class Episode:
     returns: np.ndarray
     length: int
     frames: int
+    frame_size: tuple[int, int] | None = None
+
+
+def video_file(path: str | Path) -> Path:
+    """The file ``momba play --video path`` writes (``.gif`` for an MP4 without imageio-ffmpeg)."""
+    path = Path(path)
+    if path.suffix.lower() == ".gif":
+        return path
+    try:
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        return path.with_suffix(".gif")
+    return path
 
 
 class _Video:
-    """Streams labelled RGB frames to an MP4 (imageio-ffmpeg) or a GIF."""
+    """Streams labelled RGB frames to an MP4 (imageio-ffmpeg) or a GIF (:func:`video_file`)."""
 
-    def __init__(self, path: Path, fps: float):
+    def __init__(self, path: Path, fps: float, size: tuple[int, int] | None = None):
         self.imageio = require("imageio.v2", "video", "momba play --video")
-        self.path, self.fps = path, fps
-        self.format = "gif" if path.suffix.lower() == ".gif" else "mp4"
-        if self.format == "mp4":
-            try:
-                import imageio_ffmpeg  # noqa: F401
-            except ImportError:
-                self.path = path.with_suffix(".gif")
-                self.format = "gif"
-                print(
-                    f'momba: imageio-ffmpeg is missing (pip install "momba[video]"); writing a '
-                    f"GIF instead: {self.path}",
-                    file=sys.stderr,
-                )
-        path.parent.mkdir(parents=True, exist_ok=True)
+        self.fps, self.size = fps, size
+        self.path = video_file(path)
+        self.format = "gif" if self.path.suffix.lower() == ".gif" else "mp4"
+        if self.path != Path(path):
+            print(
+                'momba: imageio-ffmpeg is missing (pip install -e ".[video]"); writing a '
+                f"GIF instead: {self.path}",
+                file=sys.stderr,
+            )
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         if self.format == "mp4":
             # macro_block_size=1: keep the requested frame size (yuv420p needs even sides)
             self.writer = self.imageio.get_writer(
@@ -75,12 +85,21 @@ class _Video:
         else:
             self.writer = self.imageio.get_writer(self.path, mode="I", duration=1000.0 / fps)
         self.frames = 0
+        self.frame_size: tuple[int, int] | None = None
 
     def add(self, frame: np.ndarray, label: str) -> None:
+        frame = np.asarray(frame)
+        if self.size is not None and frame.shape[1::-1] != tuple(self.size):
+            from PIL import Image  # an env that renders at its own size: scale to --size
+
+            image = Image.fromarray(np.ascontiguousarray(frame[..., :3]))
+            frame = np.asarray(image.resize(tuple(self.size), Image.Resampling.BILINEAR))
         with warnings.catch_warnings():
             # the first frame starts ffmpeg (fork + exec): harmless despite Python's JAX warning
             warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
-            self.writer.append_data(_label(frame, label))
+            labelled = _label(frame, label)
+            self.writer.append_data(labelled)
+        self.frame_size = (int(labelled.shape[1]), int(labelled.shape[0]))
         self.frames += 1
 
     def close(self) -> None:
@@ -103,11 +122,35 @@ def _fmt(values: np.ndarray) -> str:
 
 
 def _render_error(e: Exception) -> ValueError:
-    return ValueError(
-        f"offscreen rendering failed ({str(e).splitlines()[0] if str(e) else type(e).__name__}); "
-        "allowed: a machine with EGL (set MUJOCO_GL=egl before Python starts; Debian: "
-        "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)"
-    )
+    """A one-line error for a failed ``env.render()``; EGL is suggested only for GL errors."""
+    text = str(e).splitlines()[0] if str(e) else type(e).__name__
+    if any(k in text.lower() for k in ("egl", "opengl", "gl context", "glfw", "osmesa", "mjr_")):
+        return ValueError(
+            f"offscreen rendering failed ({text}); allowed: a machine with EGL (set "
+            "MUJOCO_GL=egl before Python starts; Debian: apt-get install libegl1 libegl-mesa0 "
+            "libgl1-mesa-dri)"
+        )
+    return ValueError(f"rendering the env failed: {type(e).__name__}: {text}")
+
+
+def _takes_size(env_id: str) -> bool:
+    """Whether ``env_id``'s constructor takes ``width`` and ``height`` (or ``**kwargs``)."""
+    import inspect
+
+    import gymnasium as gym
+
+    from momba.envs.registration import split_env_id
+
+    spec = gym.registry.get(split_env_id(env_id)[1])
+    if spec is None or spec.entry_point is None:
+        return False
+    try:
+        creator = gym.envs.registration.load_env_creator(spec.entry_point)
+        params = inspect.signature(creator).parameters
+    except (TypeError, ValueError, ImportError, AttributeError):
+        return False
+    kinds = {p.kind for p in params.values()}
+    return inspect.Parameter.VAR_KEYWORD in kinds or {"width", "height"} <= set(params)
 
 
 def play(
@@ -116,7 +159,7 @@ def play(
     episodes: int = 3,
     seed: int = 0,
     video: str | Path | None = None,
-    size: tuple[int, int] = (480, 480),
+    size: tuple[int, int] | None = None,
     max_steps: int | None = None,
     on_episode: Any = None,
 ) -> list[Episode]:
@@ -129,7 +172,10 @@ def play(
         episodes: episodes per preference, ``>= 1``.
         seed: episode ``e`` of each preference is reset with ``seed + e``.
         video: an ``.mp4`` or ``.gif`` path that receives every episode's frames, or ``None``.
-        size: ``(width, height)`` of the video frames (even numbers for MP4).
+        size: ``(width, height)`` of the video frames (even numbers for MP4): passed to the
+            env when its constructor takes ``width`` and ``height`` (momba's envs grow
+            MuJoCo's offscreen buffer to fit), else the env's own frames are scaled to it.
+            ``None``: 480x480 where the env takes a size, else the env's own size.
         max_steps: stop each episode after this many steps (default: the env's time limit).
         on_episode: called with each :class:`Episode` as soon as it ends.
 
@@ -147,23 +193,33 @@ def play(
         raise ValueError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1")
     if max_steps is not None and max_steps < 1:
         raise ValueError(f"max_steps={max_steps!r} is invalid; allowed: an integer >= 1")
-    width, height = (int(s) for s in size)
-    if width < 16 or height < 16 or (video and Path(video).suffix.lower() != ".gif" and (
-        width % 2 or height % 2
-    )):  # fmt: skip
-        raise ValueError(
-            f"video size {width}x{height} is invalid; allowed: at least 16x16, even sides for MP4"
-        )
+    if size is not None:
+        width, height = (int(s) for s in size)
+        if width < 16 or height < 16 or (video and video_file(video).suffix.lower() != ".gif" and (
+            width % 2 or height % 2
+        )):  # fmt: skip
+            raise ValueError(
+                f"--size {width}x{height} is invalid; allowed: at least 16x16, even sides for MP4"
+            )
     kwargs: dict[str, Any] = {}
     if video is not None:
-        kwargs = {"render_mode": "rgb_array", "width": width, "height": height}
+        kwargs = {"render_mode": "rgb_array"}
+        if _takes_size(policy.env_id):
+            width, height = size or (480, 480)
+            kwargs.update(width=width, height=height)
+            size = None  # the env renders at this size itself
     env = make_env(policy.env_id, policy.config.env_kwargs, **kwargs)
     writer = None
     out: list[Episode] = []
     try:
         if video is not None:
+            if "rgb_array" not in (env.metadata.get("render_modes") or []):
+                raise ValueError(
+                    f"--video needs an env that renders rgb_array frames; {policy.env_id} "
+                    f"renders {env.metadata.get('render_modes') or 'nothing'}"
+                )
             fps = float(env.metadata.get("render_fps") or 30)
-            writer = _Video(Path(video), fps)
+            writer = _Video(Path(video), fps, size)
         for w in prefs:
             for e in range(episodes):
                 ep = _episode(policy, env, w, int(seed) + e, writer, max_steps)
@@ -195,7 +251,7 @@ def _episode(policy, env, pref, seed, writer, max_steps) -> Episode:
                 raise _render_error(e) from None
             writer.add(frame, f"preference {_fmt(pref)}  step {steps}\nreturn {_fmt(total)}")
             frames += 1
-    return Episode(pref, seed, total, steps, frames)
+    return Episode(pref, seed, total, steps, frames, writer.frame_size if writer else None)
 
 
 def along_front(reward_dim: int, k: int) -> np.ndarray:

@@ -145,6 +145,13 @@ class MOMujocoEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
+            # MuJoCo's offscreen buffer is the model's visual/global offwidth x offheight
+            # (640x480 unless the XML says more); a larger frame needs a larger buffer.
+            vis = self.model.vis.global_
+            vis.offwidth, vis.offheight = (
+                max(vis.offwidth, self._width),
+                max(vis.offheight, self._height),
+            )
             self._renderer = mujoco.Renderer(self.model, height=self._height, width=self._width)
         camera = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "track")
         self._renderer.update_scene(self.data, camera=camera)  # -1 (free camera) if absent

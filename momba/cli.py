@@ -1,4 +1,4 @@
-"""The ``momba`` command line: train, evaluate, sweep, report, presets, params.
+"""The ``momba`` command line: train, evaluate, pick, play, export, sweep, report, presets, params.
 
 Bare ``momba train`` runs the embedded demo (:data:`DEMO`): a few thousand
 steps of the paper's agent on ``momba/Walker2d-v4`` that finish in about 4 minutes
@@ -9,6 +9,7 @@ to look at. Every flag overrides one field; ``--set KEY=VALUE`` reaches any conf
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from pathlib import Path
@@ -77,7 +78,7 @@ def _train_parser(sub) -> None:
         "--algo",
         default="momba",
         help="momba (default) or a baseline: capql-mb, gpi-ls, pgmorl, dpmorl "
-        '(needs pip install "momba[baselines]")',
+        '(needs pip install -e ".[baselines]")',
     )
     p.add_argument(
         "--out",
@@ -109,7 +110,9 @@ def _train_parser(sub) -> None:
         default=DEMO["checkpoint_every"],
         help="checkpoint at the first episode end after every N steps (default %(default)s)",
     )
-    p.add_argument("--preset", default="momba", help="named config (see `momba presets`)")
+    p.add_argument(
+        "--preset", default="momba", help="named config (default %(default)s; see `momba presets`)"
+    )
     p.add_argument(
         "--set",
         dest="overrides",
@@ -132,7 +135,7 @@ def _train_parser(sub) -> None:
         "--tensorboard",
         action="store_true",
         help="also log the metrics.csv columns as TensorBoard scalars in each run folder's "
-        'tensorboard/ (momba runs; needs pip install "momba[tensorboard]")',
+        'tensorboard/ (momba runs; needs pip install -e ".[tensorboard]")',
     )
 
 
@@ -326,6 +329,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
             name = config.env_id.replace("/", "-")
             tag = f"s{config.seed}" if args.seeds is None else f"s{seeds[0]}-{seeds[-1]}"
             out = Path("runs") / f"{name}-{args.preset}-{tag}-{time.strftime('%Y%m%d-%H%M%S')}"
+        args.out = out  # the Ctrl-C message names it
+        from momba.training.files import check_writable
+
+        check_writable(out, "--out", directory=True)  # before the env is built or anything compiles
         entry = algorithm(config.algo)
         if args.seeds is not None and not entry.seeds_together:
             entry.refuse("seeds", out)
@@ -529,15 +536,48 @@ def _version() -> str:
     return __version__
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block), as every other momba error."""
+
+    def error(self, message: str):  # type: ignore[override]
+        """Print ``PROG: error: MESSAGE (see PROG --help)`` on one line and exit with 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+#: A value that starts like a negative number (``-0.2,0.7,0.5``, ``-5``, ``-.5``).
+_NEGATIVE = re.compile(r"^-(\d|\.\d)")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``["--pref", "-0.2,0.7"]`` as ``["--pref=-0.2,0.7"]``, so argparse reads it as a value.
+
+    argparse takes ``-0.2,0.7,0.5`` for an option (it is not one plain number), and then
+    says the flag "expected one argument" without naming the value. Only values after a
+    ``--long`` flag are joined; a flag that takes no value then says so, naming it.
+    """
+    out: list[str] = []
+    for item in argv:
+        if out and _NEGATIVE.match(item) and out[-1].startswith("--") and "=" not in out[-1]:
+            out[-1] = f"{out[-1]}={item}"
+        else:
+            out.append(item)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``momba`` command."""
     description = __doc__.splitlines()[0].replace("``", "")  # no reST markup in --help
-    parser = argparse.ArgumentParser(prog="momba", description=description)
+    parser = _Parser(prog="momba", description=description)
     parser.add_argument("--version", action="version", version=f"momba {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     _train_parser(sub)
     _evaluate_parser(sub)
-    sub.add_parser("presets", help="list the named configs")
+    sub.add_parser(
+        "presets",
+        help="list the named configs",
+        description="List the named configs (presets) with a one-line description each; "
+        "train one with momba train --preset NAME, see docs/variants.md.",
+    )
     _params_parser(sub)
     from momba import experiments, report
     from momba.deploy import cli as deploy
@@ -545,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
     experiments.add_parser(sub)
     report.add_parser(sub)
     deploy.add_parsers(sub)  # pick, play, export
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     commands = {
         "train": _cmd_train,
         "evaluate": _cmd_evaluate,
@@ -563,8 +603,13 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt:
+        run = getattr(args, "resume", None) or getattr(args, "out", None)
+        again = ""
+        if args.command == "train" and run is not None:
+            again = f"; continue with: momba train --resume {run}"
         print(
-            "momba: interrupted; finished results and the last checkpoint are kept", file=sys.stderr
+            f"momba: interrupted; finished results and the last checkpoint are kept{again}",
+            file=sys.stderr,
         )
         return 130
     except ValueError as e:  # every user-input error is a one-line ValueError

@@ -26,7 +26,7 @@ try:
 except ImportError:
     HAVE_EXTRA = False
 needs_extra = pytest.mark.skipif(
-    not HAVE_EXTRA, reason='needs the baselines extra: pip install "momba[baselines]"'
+    not HAVE_EXTRA, reason='needs the baselines extra: pip install -e ".[baselines]"'
 )
 ENV = "momba/Hopper-v4"
 TINY_EVAL = {"eval_prefs": 4, "eval_episodes": 1}
@@ -63,7 +63,7 @@ def test_missing_extra_is_a_one_line_error(monkeypatch, tmp_path, algo, package)
     message = str(info.value)
     assert "\n" not in message
     assert message.startswith(f"algo {algo!r} needs the baselines extra")
-    assert 'pip install "momba[baselines]"' in message
+    assert 'pip install -e ".[baselines]"' in message
     out = tmp_path / "run"
     with pytest.raises(ValueError, match="needs the baselines extra"):
         train_baseline(Config(env_id=ENV, algo=algo), out, progress=False)

@@ -185,9 +185,19 @@ def test_three_objectives_are_a_3d_scatter():
     prefs = equally_spaced_preferences(3, 10)
     returns = prefs * [100.0, 50.0, -10.0]
     html = front_html(prefs, returns, np.ones_like(returns), ["forward", "jump", "energy"], "t")
-    assert '"type":"scatter3d"' in html
-    assert '"zaxis":{"title":{"text":"energy"}}' in html
-    assert "energy: -10 ± 1" in html or "energy: -0 ± 1" in html
+    call = html.split("Plotly.newPlot(", 1)[1]
+    data = call[call.index("[") :]
+    figure, end = json.JSONDecoder().raw_decode(data)
+    rest = data[end:]
+    layout, _ = json.JSONDecoder().raw_decode(rest[rest.index("{") :])
+    points = figure[0]
+    assert points["type"] == "scatter3d"  # what the page shows, not how plotly escapes it
+    assert layout["scene"]["zaxis"]["title"]["text"] == "energy"
+    corner = int(np.flatnonzero(prefs[:, 2] == 1.0)[0])
+    assert "energy: -10 ± 1" in points["text"][corner]
+    zero = int(np.flatnonzero(prefs[:, 2] == 0.0)[0])
+    assert "energy: 0 ± 1" in points["text"][zero]  # not "-0"
+    assert not any(": -0 ±" in t for t in points["text"])
 
 
 # ------------------------------------------------------------------------------------ play
@@ -337,13 +347,16 @@ def test_a_missing_extra_is_a_one_line_install_hint(trained_run, tmp_path, monke
     monkeypatch.setitem(sys.modules, "jax2onnx", None)  # as if momba[deploy] were not installed
     assert main(["export", str(trained_run), "--out", str(tmp_path / "p.onnx")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.endswith('install it with: pip install "momba[deploy]" (missing module: jax2onnx)')
+    assert err.endswith(
+        'install it with: pip install -e ".[deploy]" in the momba checkout (missing module: '
+        "jax2onnx)"
+    )
     assert "\n" not in err and not (tmp_path / "p.onnx").exists()
     monkeypatch.setitem(sys.modules, "imageio", None)
     monkeypatch.setitem(sys.modules, "imageio.v2", None)
     video = ["--video", str(tmp_path / "v.mp4"), "--max-steps", "2", "--episodes", "1"]
     assert main(["play", str(trained_run), "--pref", "0.5,0.5", *video]) == 2
-    assert 'pip install "momba[video]"' in capsys.readouterr().err
+    assert 'pip install -e ".[video]"' in capsys.readouterr().err
 
 
 @pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")

@@ -23,7 +23,7 @@ try:
 except ImportError:
     HAVE_EXTRA = False
 pytestmark = pytest.mark.skipif(
-    not HAVE_EXTRA, reason='needs the baselines extra: pip install "momba[baselines]"'
+    not HAVE_EXTRA, reason='needs the baselines extra: pip install -e ".[baselines]"'
 )
 ENV = "momba/Hopper-v4"
 #: Tiny PPO iterations and utility training for the runs below.

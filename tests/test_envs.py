@@ -506,3 +506,20 @@ def test_rgb_render_when_egl_is_available() -> None:
     if result.returncode != 0 and ("OpenGL" in result.stderr or "EGL" in result.stderr):
         pytest.skip("no EGL OpenGL on this machine")
     assert result.returncode == 0, result.stderr
+
+
+def test_the_3_objective_hopper_has_an_id_gymnasium_does_not_call_out_of_date():
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        new = gym.make("momba/Hopper3-v4", disable_env_checker=True)
+    assert not [w for w in caught if "out of date" in str(w.message)]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        old = gym.make("momba/Hopper-v3", disable_env_checker=True)  # still works
+    assert [w for w in caught if "out of date" in str(w.message)]  # why the new id exists
+    np.testing.assert_array_equal(new.reset(seed=4)[0], old.reset(seed=4)[0])
+    action = np.linspace(-1, 1, 3)
+    np.testing.assert_array_equal(new.step(action)[1], old.step(action)[1])
+    assert new.unwrapped.reward_dim == 3 and "momba/Hopper3-v4" not in MOMBA_ENV_IDS

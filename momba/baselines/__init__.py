@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 BASELINE_ALGOS: tuple[str, ...] = tuple(a.name for a in ALGORITHMS.values() if a.baseline)
 
 #: The install command printed by :func:`require_extra`.
-INSTALL_HINT = 'pip install "momba[baselines]"'
+INSTALL_HINT = 'pip install -e ".[baselines]"'
 
 # Modules a run of each algo imports (the ones whose absence means "extra not installed").
 _REQUIRED: dict[str, tuple[str, ...]] = {
@@ -58,7 +58,7 @@ def require_extra(algo: str) -> None:
 
     Raises:
         ValueError: ``algo 'gpi-ls' needs the baselines extra; install it with:
-            pip install "momba[baselines]"`` (with the missing module named), when torch or
+            pip install -e ".[baselines]"`` (with the missing module named), when torch or
             morl-baselines (or one of its dependencies, e.g. pycddlib for GPI-LS) is missing;
             or when ``algo`` is not a baseline.
     """

@@ -169,6 +169,10 @@ def cmd_pick(args: argparse.Namespace) -> int:
     from momba.deploy.pick import normalised_note, parse_weights, pick
     from momba.policy import read_front
 
+    if args.html is not None:
+        from momba.training.files import check_writable
+
+        check_writable(args.html, "--html")
     env_id, names, d = _run_objectives(args.run_dir)
     front = read_front(args.run_dir, names, file=args.source)
     if front.returns.shape[1] != d:

@@ -23,7 +23,7 @@ def require(module: str, extra: str | None, what: str) -> ModuleType:
 
     Raises:
         ValueError: ``momba export needs the deploy extra; install it with:
-            pip install "momba[deploy]" (missing module: onnx)``.
+            pip install -e ".[deploy]" (missing module: onnx)``.
     """
     try:
         return importlib.import_module(module)
@@ -35,6 +35,6 @@ def require(module: str, extra: str | None, what: str) -> ModuleType:
                 f"{module.split('.')[0]}"
             ) from None
         raise ValueError(
-            f'{what} needs the {extra} extra; install it with: pip install "momba[{extra}]" '
-            f"(missing module: {missing})"
+            f'{what} needs the {extra} extra; install it with: pip install -e ".[{extra}]" '
+            f"in the momba checkout (missing module: {missing})"
         ) from None

@@ -22,7 +22,8 @@ def _hover(prefs: np.ndarray, mean: np.ndarray, std: np.ndarray, names: Sequence
     text = []
     for w, m, s in zip(prefs, mean, std, strict=True):
         lines = ["preference (" + ", ".join(f"{x:.3f}" for x in w) + ")"]
-        lines += [f"{n}: {a:.4g} ± {b:.3g}" for n, a, b in zip(names, m, s, strict=True)]
+        # + 0.0 turns -0.0 (e.g. a zero weight times a negative scale) into 0
+        lines += [f"{n}: {a + 0.0:.4g} ± {b:.3g}" for n, a, b in zip(names, m, s, strict=True)]
         text.append("<br>".join(lines))
     return text
 

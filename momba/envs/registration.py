@@ -22,11 +22,17 @@ ENV_ID_TO_TASK: dict[str, str] = {
     "momba/Swimmer-v4": "Swimmer",
     "momba/Walker2d-v4": "Walker2d",
     "momba/Humanoid-v4": "Humanoid",
+    "momba/Hopper3-v4": "Hopper3",
 }
-"""Gymnasium id → task name.  ``momba/Hopper-v3`` is the 3-objective Hopper (not an older v4)."""
+"""Gymnasium id → task name.  ``momba/Hopper-v3`` is the 3-objective Hopper (not an older v4);
+``momba/Hopper3-v4`` is the same task under an id that Gymnasium does not read as an old
+version of ``momba/Hopper-v4`` (so plain ``gymnasium.make`` prints no "out of date" warning)."""
 
-MOMBA_ENV_IDS: tuple[str, ...] = tuple(ENV_ID_TO_TASK)
-"""The ids registered by ``import momba.envs``."""
+#: Second ids of a task: alias -> the id runs, sweeps and reports use.
+ENV_ID_ALIASES: dict[str, str] = {"momba/Hopper3-v4": "momba/Hopper-v3"}
+
+MOMBA_ENV_IDS: tuple[str, ...] = tuple(e for e in ENV_ID_TO_TASK if e not in ENV_ID_ALIASES)
+"""The ids of the seven tasks registered by ``import momba.envs`` (aliases left out)."""
 
 _ENTRY_POINT = "momba.envs.mujoco_env:MOMujocoEnv"
 # Gymnasium flags momba/Hopper-v3 as "out of date" because momba/Hopper-v4 exists; here the two

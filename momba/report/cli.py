@@ -71,8 +71,10 @@ def run(args: argparse.Namespace) -> int:
             reference label, bad ``--reps`` or ``--out``).
     """
     from momba.report.page import write_report
+    from momba.training.files import check_writable
 
     out = args.out if args.out is not None else args.root / "report"
+    check_writable(out, "--out", directory=True)  # before any run is read or figure drawn
     page = write_report(
         args.root,
         out,

@@ -7,7 +7,7 @@ the source of truth: the event folder is rewritten from the run's rows whenever 
 resumes, so it holds exactly the rows the CSV holds. View it with
 ``tensorboard --logdir RUN`` (several seeds: the ``seed_<k>`` folders are TensorBoard runs).
 
-Needs the ``tensorboard`` package (``pip install "momba[tensorboard]"``); it is imported only
+Needs the ``tensorboard`` package (``pip install -e ".[tensorboard]"``); it is imported only
 when the hook starts.
 """
 

@@ -1,0 +1,115 @@
+"""What a new user ran into on a fresh clone (issue 26, "Also found"): each now one line."""
+
+import gymnasium as gym
+import pytest
+
+from momba.cli import join_negative_values, main
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "usage:" not in err and "Traceback" not in err, err
+    return err
+
+
+def test_argparse_errors_are_one_line(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["train", "--seeds", "3-1"])
+    assert info.value.code == 2
+    assert _one_line(capsys) == (
+        "momba train: error: argument --seeds: --seeds='3-1' is invalid; allowed: a count (10), "
+        "a list of seeds ([0, 3]) or ranges like '0-9' or '0,3,5-7' (see momba train --help)"
+    )
+    with pytest.raises(SystemExit):
+        main(["train", "--steps", "1e3"])
+    assert "argument --steps: invalid int value: '1e3'" in _one_line(capsys)
+    with pytest.raises(SystemExit):
+        main(["pick"])
+    assert _one_line(capsys).startswith("momba pick: error: the following arguments are required")
+
+
+def test_a_negative_value_after_a_flag_is_read_as_its_value(trained_run, capsys):
+    assert join_negative_values(["play", "R", "--pref", "-0.2,0.7", "--seed", "-1"]) == [
+        "play", "R", "--pref=-0.2,0.7", "--seed=-1"
+    ]  # fmt: skip
+    assert join_negative_values(["pick", "R", "--at-least", "energy=-4"]) == [
+        "pick", "R", "--at-least", "energy=-4"
+    ]  # fmt: skip
+    assert main(["play", str(trained_run), "--pref", "-0.2,1.2"]) == 2
+    err = _one_line(capsys)
+    assert err.startswith("momba: error: --pref -0.2,1.2 is invalid; allowed: 2 comma-separated")
+    assert main(["play", str(trained_run), "--pref", "0.5,0.5,0"]) == 2
+    assert (
+        "--pref 0.5,0.5,0 has 3 weight(s); allowed: 2 comma-separated non-negative numbers, "
+        "one per objective (forward, jump)"
+    ) in _one_line(capsys)
+
+
+def test_unwritable_outputs_are_refused_before_work_starts(trained_run, tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    assert main(["train", "--env", "momba/Hopper-v4", "--out", str(blocker / "run")]) == 2
+    assert f"--out {blocker / 'run'} cannot be written: {blocker} is a file" in _one_line(capsys)
+    assert (
+        main(["pick", str(trained_run), "--weights", "1,0", "--html", str(blocker / "f.html")]) == 2
+    )
+    assert f"--html {blocker / 'f.html'} cannot be written" in _one_line(capsys)
+    assert main(["report", str(trained_run.parent), "--out", str(blocker)]) == 2
+    assert f"--out {blocker} is a file; allowed: a writable folder" in _one_line(capsys)
+    assert blocker.read_text() == "x"
+
+
+class _NeedsBox2D(gym.Env):
+    def __init__(self):
+        raise gym.error.DependencyNotInstalled(
+            'Box2D is not installed, run `pip install "gymnasium[box2d]"`\nmore lines'
+        )
+
+
+def test_a_missing_env_dependency_is_one_line_with_the_install_hint(capsys):
+    if "momba-test/NeedsBox2D-v0" not in gym.registry:
+        gym.register("momba-test/NeedsBox2D-v0", entry_point=_NeedsBox2D)
+    assert main(["train", "--env", "momba-test/NeedsBox2D-v0"]) == 2
+    assert _one_line(capsys) == (
+        "momba: error: environment 'momba-test/NeedsBox2D-v0' needs a package that is not "
+        'installed: Box2D is not installed, run `pip install "gymnasium[box2d]"`'
+    )
+
+
+def test_ctrl_c_names_the_resume_command(tmp_path, monkeypatch, capsys):
+    import momba.algorithms
+
+    class Interrupted:
+        seeds_together = True
+
+        def train_runs(self, *args, **kwargs):
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(momba.algorithms, "algorithm", lambda name: Interrupted())
+    out = tmp_path / "run"
+    assert main(["train", "--env", "momba/Hopper-v4", "--out", str(out), "--no-progress"]) == 130
+    assert _one_line(capsys) == (
+        "momba: interrupted; finished results and the last checkpoint are kept; continue "
+        f"with: momba train --resume {out}"
+    )
+
+
+def test_help_lists_every_command_and_its_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "train, evaluate, pick, play, export, sweep, report, presets, params" in text
+    with pytest.raises(SystemExit):
+        main(["presets", "--help"])
+    assert "one-line description each" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["play", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default 0)" in text and "a run folder written by momba train" in text
+    with pytest.raises(SystemExit):
+        main(["export", "--help"])
+    assert "its policy card FILE.json" in " ".join(capsys.readouterr().out.split())
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default momba; see `momba presets`)" in text and "package.module:Env-v0" in text

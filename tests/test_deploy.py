@@ -160,6 +160,55 @@ def test_pick_html_is_a_self_contained_interactive_scatter(trained_run, tmp_path
     assert figure[1]["name"] == "chosen" and len(_array(figure[1]["x"])) == 1
 
 
+def test_the_front_page_gives_each_points_play_command_and_marks_dominated_ones(
+    trained_run, tmp_path, capsys
+):
+    page = tmp_path / "front.html"
+    assert main(["pick", str(trained_run), "--weights", "0.5,0.5", "--html", str(page)]) == 0
+    capsys.readouterr()
+    html = page.read_text()
+    call = html.split("Plotly.newPlot(", 1)[1]
+    figure, _ = json.JSONDecoder().raw_decode(call[call.index("[") :])
+    raw = _stored_front(trained_run)
+    r = raw["returns"]
+    by_hand = [
+        bool(any((r[j] >= r[i]).all() and (r[j] > r[i]).any() for j in range(len(r))))
+        for i in range(len(r))
+    ]
+    points = figure[0]
+    assert points["marker"]["symbol"] == ["circle-open" if x else "circle" for x in by_hand]
+    for i, w in enumerate(raw["preferences"]):
+        command = f"momba play {trained_run} --pref " + ",".join(f"{x:.6g}" for x in w)
+        assert points["customdata"][i] == command
+        assert points["text"][i].endswith(command)  # in the hover text too
+        assert f"<code>{command}</code>" in html  # and in the table, to copy
+        assert ("dominated by another" in points["text"][i]) == by_hand[i]
+    assert "plotly_click" in html and 'id="momba-command"' in html
+    assert "document.getElementById('momba-front')" in html  # the click script found the plot
+    # the command plays the point: its first episode's return is the evaluation's
+    pref = points["customdata"][2].split("--pref ")[1]
+    seed = 3 + 2 * 2  # the run's seed + row * episodes: the evaluator's reset seed
+    args = ["play", str(trained_run), "--pref", pref, "--episodes", "1", "--seed", str(seed)]
+    assert main(args) == 0
+    forward = float(capsys.readouterr().out.split("forward ")[1].split(",")[0])
+    assert forward == pytest.approx(raw["episode_returns"][2, 0, 0], rel=1e-5)
+
+
+def test_three_objectives_are_coloured_by_the_whole_preference():
+    from momba.deploy.html import preference_colors
+
+    prefs = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [1 / 3, 1 / 3, 1 / 3], [0.5, 0.5, 0]])
+    assert preference_colors(prefs) == [
+        "rgb(255,0,0)", "rgb(0,255,0)", "rgb(0,0,255)", "rgb(255,255,255)", "rgb(255,255,0)"
+    ]  # fmt: skip
+    returns = prefs * [100.0, 50.0, 10.0]
+    html = front_html(prefs, returns, np.ones_like(returns), ["forward", "jump", "energy"], "t")
+    call = html.split("Plotly.newPlot(", 1)[1]
+    figure, _ = json.JSONDecoder().raw_decode(call[call.index("[") :])
+    assert figure[0]["marker"]["color"] == preference_colors(prefs)
+    assert "red = weight on forward, green = weight on jump, blue = weight on energy" in html
+
+
 @pytest.mark.skipif(
     not shutil.which("chromium-headless-shell"), reason="no headless Chromium (Debian package)"
 )

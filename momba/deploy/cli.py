@@ -194,7 +194,14 @@ def cmd_pick(args: argparse.Namespace) -> int:
 
         title = f"{env_id}: {args.run_dir} (step {front.step})"
         write_front_html(
-            args.html, front.preferences, front.returns, front.std, names, title, choice.index
+            args.html,
+            front.preferences,
+            front.returns,
+            front.std,
+            names,
+            title,
+            choice.index,
+            run_dir=args.run_dir,
         )
         print(f"wrote {args.html}", file=sys.stderr)
     print(choice.to_json() if args.json else choice.table())

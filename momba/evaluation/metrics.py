@@ -41,6 +41,16 @@ def pareto_front(points: np.ndarray | list) -> np.ndarray:
     return np.unique(front, axis=0)
 
 
+def nondominated(points: np.ndarray | list) -> np.ndarray:
+    """``(m,)`` bool: which of ``points`` no other point dominates (maximised; duplicates kept).
+
+    Args:
+        points: ``(m, d)`` vector returns (finite).
+    """
+    p = _as_points(points)
+    return np.asarray(moocore.is_nondominated(p, maximise=True, keep_weakly=True), bool)
+
+
 def hypervolume(points: np.ndarray | list, ref_point: np.ndarray | list) -> float:
     """Hypervolume dominated by ``points`` and bounded below by ``ref_point``.
 

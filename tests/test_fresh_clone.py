@@ -113,3 +113,24 @@ def test_help_lists_every_command_and_its_defaults(capsys):
         main(["train", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "(default momba; see `momba presets`)" in text and "package.module:Env-v0" in text
+
+
+def test_report_skips_a_duplicate_run_with_a_one_line_warning(trained_run, tmp_path, capsys):
+    import shutil
+
+    from momba.report.collect import collect
+
+    root = tmp_path / "runs"
+    for name in ("demo-1", "demo-2"):  # two demo runs: the same config and seed
+        shutil.copytree(trained_run, root / name)
+    found = collect(root)
+    err = _one_line(capsys)
+    assert err == (
+        f"momba: warning: skipped {root / 'demo-2'}: momba/Hopper-v4 / momba / seed 3 is "
+        f"already {root / 'demo-1'} (to report this one instead, move the other out of {root} "
+        "or give the runs different labels: --set label=NAME)"
+    )
+    assert [r.path.name for r in found.runs] == ["demo-1"]
+    assert err.removeprefix("momba: warning: ") in found.notes
+    group = found.groups[("momba/Hopper-v4", "momba")]
+    assert [r.path.name for r in group.runs] == ["demo-1"]

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -231,8 +232,9 @@ def collect(root: str | Path, include_incomplete: bool = False) -> Collection:
 
     Raises:
         ValueError: one line, when ``root`` is not a folder, holds no run folder,
-            holds a folder of another format version, or holds two runs of the
-            same ``(env_id, label, seed)``.
+            or holds a folder of another format version. Of two runs of the same
+            ``(env_id, label, seed)``, the first found is kept and the other skipped
+            with a one-line warning (also listed in the report's notes).
     """
     root = Path(root)
     if not root.exists():
@@ -245,17 +247,22 @@ def collect(root: str | Path, include_incomplete: bool = False) -> Collection:
             f"no run folders under {root}; allowed: a folder holding run folders "
             "(folders with a momba config.json, e.g. made by `momba train`)"
         )
-    runs = [read_run(p) for p in paths]
+    runs = []
     seen: dict[tuple[str, str, int], Run] = {}
-    for r in runs:
-        key = (r.env_id, r.label, r.seed)
-        if key in seen:
-            raise ValueError(
-                f"run folders {seen[key].path} and {r.path} are both {r.env_id} / {r.label} / "
-                f"seed {r.seed}; allowed: one run folder per (env, label, seed)"
-            )
-        seen[key] = r
     notes: list[str] = []
+    for r in (read_run(p) for p in paths):
+        key = (r.env_id, r.label, r.seed)
+        if key in seen:  # e.g. two demo runs: the same config and seed
+            note = (
+                f"skipped {r.path}: {r.env_id} / {r.label} / seed {r.seed} is already "
+                f"{seen[key].path} (to report this one instead, move the other out of {root} "
+                "or give the runs different labels: --set label=NAME)"
+            )
+            print(f"momba: warning: {note}", file=sys.stderr)
+            notes.append(note)
+            continue
+        seen[key] = r
+        runs.append(r)
     left_out = []
     kept: dict[tuple[str, str], list[Run]] = {}
     for r in runs:

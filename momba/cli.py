@@ -50,6 +50,12 @@ def _train_parser(sub) -> None:
         description="Train momba on one seed, or on several together with --seeds (or a "
         "baseline with --algo), and evaluate it with the paper's protocol "
         "(every --eval-every steps and at the end; HV with reference point 0).",
+        epilog="The progress bar shows the last evaluation's hv and eum and the last "
+        "update's critic diagnostics: ends=A/B is the share of the critic's target mass on "
+        "its lowest/highest atom (v_min/v_max; near 1 means the return is clipped at the "
+        "support's end), soft the mean entropy bonus -alpha*log pi and rho the mean "
+        "scalarised scaled reward w.r, both in scaled-return units (docs/agent.md, "
+        "metrics.csv columns target_mass_vmin/vmax, soft_term, reward_term).",
     )
     p.add_argument(
         "--env",

@@ -113,6 +113,8 @@ def test_help_lists_every_command_and_its_defaults(capsys):
         main(["train", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "(default momba; see `momba presets`)" in text and "package.module:Env-v0" in text
+    assert "ends=A/B is the share of the critic's target mass on its lowest/highest atom" in text
+    assert "soft the mean entropy bonus" in text and "rho the mean scalarised" in text
 
 
 def test_report_skips_a_duplicate_run_with_a_one_line_warning(trained_run, tmp_path, capsys):
@@ -134,3 +136,23 @@ def test_report_skips_a_duplicate_run_with_a_one_line_warning(trained_run, tmp_p
     assert err.removeprefix("momba: warning: ") in found.notes
     group = found.groups[("momba/Hopper-v4", "momba")]
     assert [r.path.name for r in group.runs] == ["demo-1"]
+
+
+def test_a_3_objective_fronts_figure_titles_each_panel_by_its_pair(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from momba.report import figures
+
+    rng = np.random.default_rng(0)
+    run = SimpleNamespace(seed=0, path=tmp_path, front=lambda step: {"returns": rng.random((6, 3))})
+    group = SimpleNamespace(group=SimpleNamespace(runs=[run], final_step=10))
+    analysis = SimpleNamespace(
+        labels=["momba"], groups={("momba/Hopper-v3", "momba"): group}, notes=[]
+    )
+    drawn = []
+    monkeypatch.setattr(figures, "_save", lambda fig, stem: drawn.append(fig) or [])
+    figures.plot_fronts(analysis, "momba/Hopper-v3", tmp_path / "fronts")
+    titles = [ax.get_title() for ax in drawn[0].axes if ax.get_visible()]
+    assert titles == ["momba (1 seed): jump vs forward", "energy vs forward", "energy vs jump"]

@@ -210,7 +210,11 @@ def plot_fronts(analysis: Analysis, env_id: str, stem: Path) -> list[Path]:
             ax.scatter(nd[:, i], nd[:, j], s=16, facecolors="none", edgecolors=[c], lw=0.7)
         if not runs:
             no_data(ax, clear_ticks=False)  # the axes are shared with the other panels
-        ax.set_title(f"{label} ({seeds_text(len(runs))})", fontsize=TITLE_SIZE)
+        title = f"{label} ({seeds_text(len(runs))})"
+        if len(pairs) > 1:  # a row per variant: each panel names its pair, the first the variant
+            pair = f"{names[j]} vs {names[i]}"
+            title = f"{title}: {pair}" if k % cols == 0 else pair
+        ax.set_title(title, fontsize=TITLE_SIZE)
         ax.set_xlabel(f"{names[i]} return", fontsize=LABEL_SIZE)
         ax.set_ylabel(f"{names[j]} return", fontsize=LABEL_SIZE)
         ax.tick_params(labelsize=TICK_SIZE)

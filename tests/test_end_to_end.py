@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+import momba.envs
 from momba.cli import main
 
 TINY = [
@@ -29,6 +30,10 @@ CASES = {
 }
 
 
+def _no_env(*args, **kwargs):
+    raise AssertionError("export built the env")
+
+
 def _end_to_end(tmp_path, capsys, env_id, extra, d, obs_shape, names):
     from momba.deploy.export import run_onnx
     from momba.envs import make_env
@@ -50,7 +55,9 @@ def _end_to_end(tmp_path, capsys, env_id, extra, d, obs_shape, names):
     assert f"video: {gif} (3 frames" in out and gif.stat().st_size > 0
     # export and run the file in onnxruntime
     onnx_file = tmp_path / "policy.onnx"
-    assert main(["export", str(run), "--out", str(onnx_file), "--samples", "50"]) == 0
+    with pytest.MonkeyPatch.context() as patch:  # the recorded interface: no env is built
+        patch.setattr(momba.envs, "make_env", _no_env)
+        assert main(["export", str(run), "--out", str(onnx_file), "--samples", "50"]) == 0
     capsys.readouterr()
     card = json.loads(onnx_file.with_suffix(".json").read_text())
     assert card["env_id"] == env_id and card["objectives"] == names

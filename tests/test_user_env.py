@@ -199,3 +199,17 @@ def test_play_records_an_env_that_takes_no_frame_size(user_run, tmp_path, capsys
     assert main([*args, "--video", str(tmp_path / "big.mp4"), "--size", "64x48"]) == 0
     assert "(4 frames, 64x48)" in capsys.readouterr().out
     assert iio.imread(tmp_path / "big.mp4").shape == (4, 48, 64, 3)  # scaled to --size
+
+
+def test_momba_evaluate_rebuilds_the_env_with_its_kwargs_and_pick_reads_it(user_run, capsys):
+    from momba.policy import read_front
+
+    args = ["evaluate", str(user_run), "--eval-prefs", "3", "--eval-episodes", "1"]
+    assert main([*args, "--no-progress"]) == 0
+    capsys.readouterr()
+    name = "evaluations/step_000000050-p3-e1-s0.npz"
+    again, trained = read_front(user_run, file=name), read_front(user_run)
+    # the training's last evaluation, re-run: equal only if env_kwargs.scale=10 reached it
+    np.testing.assert_allclose(again.returns, trained.returns, rtol=1e-5)
+    assert main(["pick", str(user_run), "--maximize", "obj0", "--from", name, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["index"] == int(np.argmax(again.returns[:, 0]))

@@ -213,3 +213,22 @@ def test_momba_evaluate_rebuilds_the_env_with_its_kwargs_and_pick_reads_it(user_
     np.testing.assert_allclose(again.returns, trained.returns, rtol=1e-5)
     assert main(["pick", str(user_run), "--maximize", "obj0", "--from", name, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["index"] == int(np.argmax(again.returns[:, 0]))
+
+
+def test_sweep_files_take_env_kwargs_and_check_them_first(tmp_path):
+    from momba.experiments import expand
+
+    data = {
+        "name": "mine",
+        "envs": [USER_ID],
+        "seeds": 1,
+        "steps": 50,
+        "set": {"env_kwargs": {"scale": 2}, "eval_prefs": 3},
+        "variants": ["momba", {"preset": "momba", "label": "x3", "set": {"env_kwargs.scale": 3}}],
+    }
+    sweep = expand(data, path=tmp_path / "s.yaml", root=tmp_path / "r")
+    assert [t.config.env_kwargs for t in sweep.trials] == [{"scale": 2}, {"scale": 3}]
+    assert sweep.trials[0].id == "momba/userenv_demo-momba-test-Point-v0/seed_0"
+    bad = {**data, "variants": [{"preset": "momba", "set": {"env_kwargs.speed": 1}}]}
+    with pytest.raises(ValueError, match=r"^variant momba: environment .* cannot be built with"):
+        expand(bad, path=tmp_path / "s.yaml", root=tmp_path / "r")

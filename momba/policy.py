@@ -17,6 +17,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import re
+import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -112,7 +114,8 @@ def read_front(
             path is looked up in ``run_dir`` first, then in the working directory.
 
     Raises:
-        ValueError: one line, when the folder holds no evaluated front or ``file`` is not one.
+        ValueError: one line, when the folder holds no evaluated front, a damaged one, or
+            ``file`` is not an evaluation of the run.
     """
     from momba.training.run_folder import RunFolder
 
@@ -122,18 +125,24 @@ def read_front(
         if not path.is_absolute() and (folder.path / path).is_file():
             path = folder.path / path
         found = sorted(p.name for p in folder.evaluations_dir.glob("step_*.npz"))
-        if not path.is_file() or not re.match(r"step_\d+", path.name):
+        match = re.match(r"step_(\d+)", path.name)
+        if not path.is_file() or match is None:
             allowed = ", ".join(f"evaluations/{n}" for n in found) or "none (run momba evaluate)"
             raise ValueError(
                 f"--from {file} is not an evaluation of {folder.path}; allowed: {allowed}"
             )
-        files = [path]
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                a = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise ValueError(f"--from {file} is damaged ({e})") from None
+        step = int(match.group(1))
     else:
-        files = sorted(folder.fronts_dir.glob("step_*.npz"))
-    if not files:
-        raise ValueError(f"{folder.path} holds no evaluated front (no fronts/step_*.npz)")
-    with np.load(files[-1]) as data:
-        a = {k: data[k] for k in data.files}
+        steps = folder.front_steps()
+        if not steps:
+            raise ValueError(f"{folder.path} holds no evaluated front (no fronts/step_*.npz)")
+        a = folder.read_front(steps[-1])  # a damaged file: a one-line error naming it
+        step = steps[-1]
     returns = np.asarray(a["returns"], np.float64)
     n, d = returns.shape
     episodes = np.asarray(a.get("episode_returns", returns[:, None, :]), np.float64)
@@ -146,7 +155,7 @@ def read_front(
         discounted_returns=a.get("discounted_returns"),
         gamma=float(a["gamma"]) if "gamma" in a else None,
         seed=int(a["seed"]) if "seed" in a else 0,
-        step=int(re.match(r"step_(\d+)", files[-1].name).group(1)),
+        step=step,
         objectives=tuple(objectives) if objectives else tuple(f"obj{i}" for i in range(d)),
     )
 
@@ -267,8 +276,20 @@ class Policy:
         return self.act(obs, preference)
 
     def front(self) -> Front:
-        """The last evaluated front of the run (``fronts/step_*.npz``)."""
-        return read_front(self.run_dir, self.objectives)
+        """The last evaluated front of the run (``fronts/step_*.npz``).
+
+        Warns (one line) when that front is of another step than this policy's checkpoint
+        (:attr:`step`): its returns are then not this agent's.
+        """
+        front = read_front(self.run_dir, self.objectives)
+        if front.step != self.step:
+            warnings.warn(
+                f"{self.run_dir}: the latest front is of step {front.step}, but this policy "
+                f"is the checkpoint of step {self.step}; its returns are not this agent's "
+                f"(momba train --resume {self.run_dir} makes them agree)",
+                stacklevel=2,
+            )
+        return front
 
     def eval(self, obs: Any, w: Any) -> np.ndarray:
         """``act(obs, w)``: the deterministic action, in morl-baselines' agent form.

@@ -13,6 +13,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import assert_training_seconds
 
 from momba.baselines import BASELINE_ALGOS, require_extra, resume_baseline, train_baseline
 from momba.config import Config, from_dict
@@ -180,6 +181,7 @@ def _check_run(result, out, algo: str, steps: list[int]) -> None:
     rows = folder.read_metrics()
     assert [int(r["step"]) for r in rows] == steps
     assert list(rows[0]) == list(METRIC_COLUMNS)
+    assert_training_seconds(rows)  # the baseline's own evaluations are not training time
     for row in rows:
         assert np.isfinite(row["hv"]) and row["hv"] >= 0 and np.isfinite(row["eum"])
         assert all(np.isnan(row[k]) for k in ("critic_loss", "actor_loss", "alpha"))
@@ -243,3 +245,146 @@ def test_pgmorl_trains_and_writes_a_run_folder(tmp_path):
     assert front["preferences"].shape == (4, 2)  # the population's own weights
     assert front["eum_preferences"].shape == (4, 2)  # EUM over the standard preferences
     np.testing.assert_allclose(front["preferences"].sum(1), 1.0)
+
+
+@needs_extra
+def test_papers_baseline_sizes_are_means_over_the_seven_tasks():
+    """The Momba paper's per-policy sizes of the baselines are each network's mean size over
+    the seven tasks: DPMORL 17,477 (SB3's default MlpPolicy), PGMORL 17,551, CAPQL 258,723,
+    GPI-LS 259,119 (docs/baselines.md). Built from the classes the runs build; nothing trained.
+    """
+    import gymnasium as gym
+    from morl_baselines.multi_policy.capql import capql
+    from morl_baselines.multi_policy.gpi_pd import gpi_pd_continuous_action as gpi
+    from morl_baselines.single_policy.ser.mo_ppo import MOPPONet
+    from stable_baselines3 import PPO
+
+    from momba.baselines.session import count_params
+    from momba.envs import MOMBA_ENV_IDS
+
+    sizes = {"dpmorl": [], "pgmorl": [], "capql-mb": [], "gpi-ls": []}
+    for env_id in MOMBA_ENV_IDS:
+        env = gym.make(env_id)
+        o, a = env.observation_space.shape[0], env.action_space.shape[0]
+        d, space = int(env.unwrapped.reward_space.shape[0]), env.action_space
+        sizes["dpmorl"].append(count_params(PPO("MlpPolicy", env, device="cpu").policy))
+        sizes["pgmorl"].append(count_params(MOPPONet((o,), (a,), d, [64, 64])))
+        for algo, lib in (("capql-mb", capql), ("gpi-ls", gpi)):
+            q_nets = [lib.QNetwork(o, a, d, [256, 256]) for _ in range(2)]
+            sizes[algo].append(count_params(lib.Policy(o, d, a, space, [256, 256]), *q_nets))
+        env.close()
+    assert MOMBA_ENV_IDS[2] == "momba/Hopper-v4"
+    # Hopper-v4: the counts the runs themselves report (docs/baselines.md)
+    assert [sizes[k][2] for k in sizes] == [10_119, 10_184, 212_234, 213_511]
+    assert sizes["dpmorl"] == [12_497, 11_085, 10_119, 10_119, 9_669, 11_085, 57_763]
+    means = {k: round(float(np.mean(v))) for k, v in sizes.items()}
+    assert means == {"dpmorl": 17_477, "pgmorl": 17_551, "capql-mb": 258_723, "gpi-ls": 259_119}
+
+
+class _BuiltError(Exception):
+    """Raised by the stand-in PGMORL class once it has recorded its kwargs."""
+
+
+@needs_extra
+@pytest.mark.parametrize(
+    ("env_id", "expected"),
+    [
+        (
+            "momba/Hopper-v3",  # scripts/hopper-v3.py
+            {
+                "warmup_iterations": 200,
+                "evolutionary_iterations": 40,
+                "pop_size": 15,
+                "delta_weight": 0.25,
+                "num_performance_buffer": 20,
+                "sparsity_coef": -1e6,
+                "anneal_lr": True,
+                "num_envs": 4,
+                "gamma": 0.995,
+            },
+        ),
+        ("momba/Ant-v4", {"warmup_iterations": 200, "evolutionary_iterations": 40, "pop_size": 6}),
+        ("momba/Swimmer-v4", {"warmup_iterations": 40, "evolutionary_iterations": 10}),
+        ("momba/Humanoid-v4", {"warmup_iterations": 200, "num_envs": 8, "gamma": 0.99}),
+    ],
+)
+def test_pgmorl_original_settings_reach_the_constructor(monkeypatch, env_id, expected):
+    import morl_baselines.multi_policy.pgmorl.pgmorl as library
+
+    from momba.baselines.pgmorl import DEFAULTS, ORIGINAL_STEPS, settings
+
+    built = {}
+
+    class Recording:
+        def __init__(self, **kwargs):
+            built.update(kwargs)
+            raise _BuiltError
+
+    monkeypatch.setattr(library, "PGMORL", Recording)
+    config = Config(env_id=env_id, algo="pgmorl", steps=ORIGINAL_STEPS[env_id])
+    with pytest.raises(_BuiltError):
+        train_baseline(config, None, False, options={"original_settings": True})
+    assert built["env_id"] == env_id and built["seed"] == 0
+    for key, value in expected.items():
+        assert built[key] == value, key
+    # the default run is untouched: morl-baselines' own defaults reach the constructor
+    built.clear()
+    with pytest.raises(_BuiltError):
+        train_baseline(config, None, False)
+    assert {k: built[k] for k in DEFAULTS} == DEFAULTS
+    # an explicit option beside original_settings wins; the evaluation episodes go to the loop
+    ctor, loop = settings(config, {"original_settings": True, "warmup_iterations": 3})
+    assert ctor["warmup_iterations"] == 3 and ctor["anneal_lr"] is True
+    assert loop["policy_eval_episodes"] == (6 if env_id == "momba/Humanoid-v4" else 1)
+
+
+@needs_extra
+def test_pgmorl_original_step_budgets_and_bad_settings():
+    from momba.baselines.pgmorl import ORIGINAL_SETTINGS, ORIGINAL_STEPS, settings
+
+    # --num-env-steps per task x --num-tasks (the Momba paper's 12M to 120M)
+    assert ORIGINAL_STEPS == {
+        "momba/HalfCheetah-v4": 30_000_000,
+        "momba/Walker2d-v4": 30_000_000,
+        "momba/Hopper-v4": 48_000_000,
+        "momba/Ant-v4": 48_000_000,
+        "momba/Hopper-v3": 120_000_000,
+        "momba/Swimmer-v4": 12_000_000,
+        "momba/Humanoid-v4": 120_000_000,
+    }
+    assert set(ORIGINAL_SETTINGS) == set(ORIGINAL_STEPS)
+    config = Config(env_id="mo-hopper-v5", algo="pgmorl")
+    with pytest.raises(ValueError, match="no settings for 'mo-hopper-v5'; allowed: momba/"):
+        settings(config, {"original_settings": True})
+    with pytest.raises(ValueError, match="policy_eval_episodes=0 is invalid; allowed: an int"):
+        settings(config, {"policy_eval_episodes": 0})
+    with pytest.raises(ValueError, match="original_settings='yes' is invalid; allowed: true"):
+        settings(config, {"original_settings": "yes"})
+
+
+@needs_extra
+def test_pgmorl_policy_eval_episodes_sets_the_librarys_evaluation():
+    import gymnasium as gym
+    from morl_baselines.multi_policy.pgmorl.pgmorl import PGMORL
+
+    from momba.baselines.pgmorl import _set_policy_eval_episodes
+
+    class CountResets(gym.Wrapper):
+        resets = 0
+
+        def reset(self, **kwargs):
+            CountResets.resets += 1
+            return self.env.reset(**kwargs)
+
+    agent = PGMORL(env_id=ENV, origin=np.zeros(2), pop_size=2, num_envs=1, log=False, seed=0)
+    eval_env = CountResets(gym.make(ENV))
+    evaluations = [np.zeros(2), np.zeros(2)]
+    ref = np.zeros(2)
+    agent._PGMORL__eval_all_agents(eval_env, evaluations, ref, add_to_prediction=False)
+    assert CountResets.resets == 2 * 5  # the library's 5 episodes per policy
+    _set_policy_eval_episodes(agent, 3)
+    CountResets.resets = 0
+    agent._PGMORL__eval_all_agents(eval_env, evaluations, ref, add_to_prediction=False)
+    assert CountResets.resets == 2 * 3
+    agent.env.close()
+    eval_env.close()

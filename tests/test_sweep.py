@@ -28,7 +28,7 @@ from momba.config import CRITIC_SIZE_GRID
 from momba.experiments import add_parser, expand, load_sweep, run_sweep
 from momba.experiments.sweep import lock_path, trial_locked, trial_state
 from momba.training.checkpoint import read_checkpoint_meta
-from momba.training.run_folder import RunFolder
+from momba.training.run_folder import TIMING_COLUMNS, RunFolder
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
@@ -66,7 +66,7 @@ TINY = {
     "seeds_per_trial": 1,
 }
 #: metrics.csv columns that measure time and so differ between two identical runs.
-TIMING = ("sps", "wall_s", "eval_s")
+TIMING = TIMING_COLUMNS
 
 
 def write_yaml(path: Path, data: dict) -> Path:
@@ -137,7 +137,8 @@ def test_every_shipped_sweep_expands_at_both_scales():
 
 def test_learning_benchmark_sweep():
     full, cpu = (load_sweep(REPO / "sweeps/learning.yaml", scale=s) for s in (None, "cpu"))
-    envs = {"momba/Walker2d-v4", "momba/Hopper-v4", "momba/HalfCheetah-v4"}
+    envs = {"momba/Walker2d-v4", "momba/Hopper-v4", "momba/HalfCheetah-v4", "momba/Ant-v4"}
+    envs |= {"momba/Swimmer-v4", "momba/Humanoid-v4", "momba/Hopper-v3"}  # the paper's seven
     for sweep in (full, cpu):
         assert {t.config.env_id for t in sweep.trials} == envs
         assert {t.config.seed for t in sweep.trials} == {0, 1}
@@ -148,12 +149,36 @@ def test_learning_benchmark_sweep():
             "capql": "momba",
             "capql-mb": "capql-mb",
         }
-        assert len(sweep.trials) == 4 * 3 * 2
+        assert len(sweep.trials) == 4 * 7 * 2
     assert {(t.config.steps, t.config.eval_every) for t in full.trials} == {(1_000_000, 50_000)}
     assert {(t.config.eval_prefs, t.config.eval_episodes) for t in full.trials} == {(100, 5)}
     assert {(t.config.steps, t.config.eval_every) for t in cpu.trials} == {(20_000, 5_000)}
     assert {(t.config.eval_prefs, t.config.eval_episodes) for t in cpu.trials} == {(20, 2)}
     assert cpu.resources["num_cpus"] == 2  # one trial at a time on a 2-core machine
+    assert cpu.seeds_per_trial == 1  # the committed results' grouping: digits depend on it
+
+
+def test_cpu_time_sweep():
+    full, cpu = (load_sweep(REPO / "sweeps/cpu_time.yaml", scale=s) for s in (None, "cpu"))
+    envs = {"momba/Walker2d-v4", "momba/Hopper-v4", "momba/HalfCheetah-v4"}
+    for sweep in (full, cpu):
+        assert {t.config.env_id for t in sweep.trials} == envs
+        assert {t.config.seed for t in sweep.trials} == {0, 1}
+        budgets = {(t.config.label, t.config.algo, t.config.steps) for t in sweep.trials}
+        assert budgets == {("momba-fast", "momba", 20_000), ("capql-mb", "capql-mb", 100_000)}
+        assert {t.config.eval_every for t in sweep.trials} == {5_000}
+        assert len(sweep.trials) == 2 * 3 * 2
+    assert {(t.config.eval_prefs, t.config.eval_episodes) for t in full.trials} == {(100, 5)}
+    assert {(t.config.eval_prefs, t.config.eval_episodes) for t in cpu.trials} == {(20, 2)}
+    assert {t.config.checkpoint_every for t in cpu.trials} == {2_500}
+    assert cpu.resources["num_cpus"] == 2  # one trial at a time on a 2-core machine
+    assert cpu.seeds_per_trial == 1
+    assert cpu.root == Path("runs") / "cpu_time-cpu"
+    # momba-fast's trials are the learning benchmark's (same config at --scale cpu)
+    learning = load_sweep(REPO / "sweeps/learning.yaml", scale="cpu")
+    fast = {t.id: t.config for t in learning.trials if t.config.label == "momba-fast"}
+    mine = [t for t in cpu.trials if t.config.label == "momba-fast" and t.id in fast]
+    assert len(mine) == 6 and all(t.config == fast[t.id] for t in mine)
 
 
 @pytest.mark.parametrize("path", PAPER_SWEEPS, ids=[p.stem for p in PAPER_SWEEPS])

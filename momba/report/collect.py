@@ -3,10 +3,13 @@
 A *run folder* is any folder under the results root holding a ``config.json``
 with a ``"momba_format"`` key; it is read with :class:`momba.training.run_folder.RunFolder`
 only (nothing is ever re-run). Runs are grouped by ``(env_id, label)``, the seeds
-of a group are ``config.seed``, and a run is *finished* when its run folder says so
-(:meth:`momba.training.run_folder.RunFolder.state`: its checkpoint is finished at its
-budget ``config.steps``, or, without a checkpoint, its last evaluation is at that budget;
-the sweep and ``momba train --resume`` ask the same). Unfinished runs are left out by
+of a group are ``config.seed``, and a run is *finished* when its results are complete:
+its run folder says so (:meth:`momba.training.run_folder.RunFolder.state`, which the sweep
+and ``momba train --resume`` ask: its checkpoint is finished at its budget
+``config.steps``, or, for a baseline, its last evaluation is at that budget), or the
+folder is a results copy without a checkpoint (``results/``, made by
+:mod:`momba.experiments.archive`) whose last evaluation is at the budget. The report
+needs the evaluations only, not the agent. Unfinished runs are left out by
 default (and listed); a group's *final* evaluation is the largest step that all
 of its runs evaluated.
 """
@@ -38,6 +41,9 @@ class Run:
         steps: ``(m,)`` environment steps of the evaluations (rows of ``metrics.csv``).
         hv: ``(m,)`` hypervolume at each evaluation (objective units to the power d).
         eum: ``(m,)`` expected utility at each evaluation (objective units).
+        train_s: ``(m,)`` training seconds before each evaluation, evaluations excluded and
+            summed over the sessions of a resumed run (``metrics.csv``'s ``train_s``); NaN
+            where the folder lacks it (written before the column existed).
         config: the stored config dict.
         state: the run folder's state, ``started`` or ``finished``
             (:meth:`momba.training.run_folder.RunFolder.state`).
@@ -52,6 +58,7 @@ class Run:
     steps: np.ndarray
     hv: np.ndarray
     eum: np.ndarray
+    train_s: np.ndarray
     config: dict[str, Any]
     state: RunStateName = "started"
 
@@ -186,9 +193,19 @@ def read_run(path: str | Path) -> Run:
         steps=column("step").astype(np.int64),
         hv=column("hv"),
         eum=column("eum"),
+        train_s=column("train_s"),
         config=config,
-        state=folder.state(int(config.get("steps", 0))).state,
+        state=_results_state(folder, int(config.get("steps", 0)), rows),
     )
+
+
+def _results_state(folder: RunFolder, budget: int, rows: list[dict[str, float]]) -> RunStateName:
+    """The folder's state, with a checkpoint-less results copy finished by its evaluations."""
+    state = folder.state(budget).state
+    copied = state == "started" and not folder.checkpoint_path.is_file()
+    if copied and rows and rows[-1]["step"] >= budget:
+        return "finished"
+    return state
 
 
 def _group(env_id: str, label: str, runs: list[Run], notes: list[str]) -> Group | None:

@@ -19,12 +19,14 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
+from tqdm.auto import tqdm
 
 from momba.agent import Agent, ReplayBuffer, compiled, compiled_seeds, seed_slice, stack_states
 from momba.algorithms import algorithm
@@ -57,7 +59,7 @@ from momba.training.hooks import (
 )
 from momba.training.recorder import Clock, EvaluationRecorder
 from momba.training.result import TrainResult, finished_result
-from momba.training.run_folder import RunFolder, seed_folders
+from momba.training.run_folder import RunFolder, config_difference, lock_all, seed_folders
 from momba.training.shapes import env_dims
 
 __all__ = [
@@ -117,6 +119,19 @@ class _Seed:
     obs: np.ndarray | None = None
     pref: np.ndarray | None = None
     episode_over: bool = True
+
+
+def _restored_train_s(meta: dict[str, Any]) -> float:
+    """``train_s`` (seconds) of a checkpoint's ``meta`` record: the clock goes on from it.
+
+    A checkpoint written before ``train_s`` existed lacks it; it is then ``wall_s`` less the
+    ``eval_s`` of the checkpoint's rows: exact for a single-seed run, an over-estimate by the
+    other seeds' evaluations for a seed of a multi-seed run (their joint clock).
+    """
+    if "train_s" in meta:
+        return float(meta["train_s"])
+    evaluated = sum(float(r.get("eval_s") or 0.0) for r in meta.get("rows", []))
+    return max(0.0, float(meta["wall_s"]) - evaluated)
 
 
 def _same_run_but_seed(configs: list[Config]) -> None:
@@ -207,6 +222,7 @@ class Trainer:
         self.eval_prefs = equally_spaced_preferences(self.agent.reward_dim, c.eval_prefs)
         self.eval_env = None
         self.wall_s = 0.0  # wall-clock seconds of all sessions of this (joint) run
+        self.train_s = 0.0  # the training seconds of wall_s (evaluations excluded)
         self.clock = Clock()  # this session's (run() starts it anew)
         self.recorders: list[EvaluationRecorder] = []
         guard = DivergenceGuard()
@@ -251,11 +267,13 @@ class Trainer:
             "step": s.step,
             "episodes": s.episodes,
             "wall_s": self._wall(),
+            "train_s": self.clock.train_s(),
             "rows": s.rows,
             "last_train": s.last_train,
             "saturation_warned": s.saturation_warned,
             "host_rng": s.rng.bit_generator.state,
             "finished": s.step >= s.config.steps,
+            "batch_seeds": [t.config.seed for t in self.seeds],  # trained together, in order
         }
         written = write_checkpoint(
             s.folder.path,
@@ -276,7 +294,7 @@ class Trainer:
         """
         s = self.seeds[i]
         path = s.folder.checkpoint_path
-        if read_checkpoint_meta(path).get("config") != s.config.to_dict():
+        if config_difference(read_checkpoint_meta(path).get("config"), s.config):
             raise ValueError(f"checkpoint {path} belongs to another run (its config differs)")
         arrays, meta = read_checkpoint(s.folder.path, s.buffer)
         restored = unflatten_state(self.template, arrays, str(path))
@@ -288,8 +306,19 @@ class Trainer:
         s.checkpoint_step = s.step
         s.rows, s.last_train = list(meta["rows"]), dict(meta["last_train"])
         s.saturation_warned = bool(meta.get("saturation_warned", False))
+        batch, seeds = meta.get("batch_seeds"), [t.config.seed for t in self.seeds]
+        if batch is not None and sorted(batch) != sorted(seeds):  # another grouping
+            tqdm.write(
+                f"warning: {s.folder.path} trained with seeds {list(batch)} together and now "
+                f"resumes with seeds {seeds}, so its results will not be bit-identical to an "
+                "uninterrupted run (a batched update rounds differently)",
+                file=sys.stderr,
+            )
         self.wall_s = max(self.wall_s, float(meta["wall_s"]))  # the joint clock
-        s.folder.write_metrics(s.rows)  # drop rows written after the checkpoint
+        self.train_s = max(self.train_s, _restored_train_s(meta))
+        # drop the fronts and metrics rows written after the checkpoint, together: `pick`
+        # (the latest front) and `play` (the checkpoint's agent) then see the same step
+        s.folder.drop_after(s.step, s.rows)
 
     def _wall(self) -> float:
         return self.clock.wall_s()  # the joint clock: self.wall_s before this session
@@ -338,6 +367,7 @@ class Trainer:
         self._call("on_episode_start", indices)
         reset_seeds = [int(self.seeds[i].rng.integers(2**31)) for i in indices]
         obs = self.env.reset(reset_seeds, indices)
+        self._call("on_reset", indices, obs)
         for i in indices:
             s = self.seeds[i]
             s.obs = obs[i]
@@ -400,7 +430,7 @@ class Trainer:
         then the hooks run (checkpoints, divergence guard, diagnostics, progress, evaluation).
         """
         c, n = self.config, self.num_seeds
-        self.clock = Clock(self.wall_s)  # after any restore: the run's clock goes on
+        self.clock = Clock(self.wall_s, self.train_s)  # after any restore: the clock goes on
         self.recorders = [
             EvaluationRecorder(
                 s.folder,
@@ -431,7 +461,7 @@ class Trainer:
                     self._call("on_step", tick)
                 self._call("on_end")
         finally:
-            self.wall_s = self._wall()
+            self.wall_s, self.train_s = self._wall(), self.clock.train_s()
             if self.eval_env is not None:
                 self.eval_env.close()
                 self.eval_env = None
@@ -498,12 +528,16 @@ def train_seeds(
     for c, out in zip(configs, outs, strict=False):
         if out is not None:
             RunFolder(out).check_new(c.validate().to_dict())
-    trainer = Trainer(configs, outs, progress, hooks)
-    for s in trainer.seeds:
-        if s.folder is not None:
-            extra = {INTERFACE_KEY: trainer.interface.to_dict()}
-            s.folder.create(s.config.to_dict(), __version__, extra=extra)
-    return trainer.run()
+    with lock_all([out for out in outs if out is not None]):
+        for c, out in zip(configs, outs, strict=False):  # again, now that nobody else writes
+            if out is not None:
+                RunFolder(out).check_new(c.to_dict())
+        trainer = Trainer(configs, outs, progress, hooks)
+        for s in trainer.seeds:
+            if s.folder is not None:
+                extra = {INTERFACE_KEY: trainer.interface.to_dict()}
+                s.folder.create(s.config.to_dict(), __version__, extra=extra)
+        return trainer.run()
 
 
 def resume(
@@ -524,6 +558,14 @@ def resume_seeds(
     Every folder and checkpoint is checked (config and checkpoint metadata only) before
     any environment is built or anything compiles.
     """
+    with lock_all(run_dirs):
+        return _resume_locked(run_dirs, progress, hooks)
+
+
+def _resume_locked(
+    run_dirs: list[str | Path], progress: bool, hooks: Sequence[Hook]
+) -> list[TrainResult]:
+    """:func:`resume_seeds` once it holds every folder's writer lock."""
     folders = [RunFolder(d) for d in run_dirs]
     configs = [from_dict(f.read_config()) for f in folders]
     for folder, config in zip(folders, configs, strict=True):
@@ -535,7 +577,7 @@ def resume_seeds(
         for f in folders
     ]
     for folder, config, meta in zip(folders, configs, metas, strict=True):
-        if meta is not None and meta.get("config") != config.to_dict():
+        if meta is not None and config_difference(meta.get("config"), config):
             raise ValueError(
                 f"checkpoint {folder.checkpoint_path} belongs to another run (its config differs "
                 f"from {folder.config_path})"
@@ -544,6 +586,9 @@ def resume_seeds(
         # finished: nothing to train, nothing to rewrite (a partly finished multi-seed run
         # goes through the Trainer, whose finished seeds neither step nor save)
         return [finished_result(*args) for args in zip(folders, configs, metas, strict=True)]
+    for folder, meta in zip(folders, metas, strict=True):
+        if meta is None:
+            folder.check_restartable()  # never retrain over evaluations without their agent
     trainer = Trainer(configs, [f.path for f in folders], progress, hooks)
     for i, folder in enumerate(folders):
         if folder.checkpoint_path.exists():

@@ -1,4 +1,4 @@
-"""The ``momba`` command line: train, evaluate, sweep, report, presets, params.
+"""The ``momba`` command line: train, evaluate, pick, play, export, sweep, report, presets, params.
 
 Bare ``momba train`` runs the embedded demo (:data:`DEMO`): a few thousand
 steps of the paper's agent on ``momba/Walker2d-v4`` that finish in about 4 minutes
@@ -9,6 +9,7 @@ to look at. Every flag overrides one field; ``--set KEY=VALUE`` reaches any conf
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from pathlib import Path
@@ -49,12 +50,20 @@ def _train_parser(sub) -> None:
         description="Train momba on one seed, or on several together with --seeds (or a "
         "baseline with --algo), and evaluate it with the paper's protocol "
         "(every --eval-every steps and at the end; HV with reference point 0).",
+        epilog="The progress bar shows the last evaluation's hv and eum and the last "
+        "update's critic diagnostics: ends=A/B is the share of the critic's target mass on "
+        "its lowest/highest atom (v_min/v_max; near 1 means the return is clipped at the "
+        "support's end), soft the mean entropy bonus -alpha*log pi and rho the mean "
+        "scalarised scaled reward w.r, both in scaled-return units (docs/agent.md, "
+        "metrics.csv columns target_mass_vmin/vmax, soft_term, reward_term).",
     )
     p.add_argument(
         "--env",
         dest="env_id",
         default=DEMO["env_id"],
-        help="momba or MO-Gymnasium continuous-action env id (default %(default)s)",
+        help="env id (default %(default)s): a momba id, a continuous-action MO-Gymnasium id, "
+        "an id your package registers, or package.module:Env-v0 (the module is imported "
+        "first); env keyword arguments: --set env_kwargs.NAME=VALUE",
     )
     p.add_argument(
         "--steps",
@@ -75,7 +84,7 @@ def _train_parser(sub) -> None:
         "--algo",
         default="momba",
         help="momba (default) or a baseline: capql-mb, gpi-ls, pgmorl, dpmorl "
-        '(needs pip install "momba[baselines]")',
+        '(needs pip install -e ".[baselines]")',
     )
     p.add_argument(
         "--out",
@@ -107,7 +116,9 @@ def _train_parser(sub) -> None:
         default=DEMO["checkpoint_every"],
         help="checkpoint at the first episode end after every N steps (default %(default)s)",
     )
-    p.add_argument("--preset", default="momba", help="named config (see `momba presets`)")
+    p.add_argument(
+        "--preset", default="momba", help="named config (default %(default)s; see `momba presets`)"
+    )
     p.add_argument(
         "--set",
         dest="overrides",
@@ -130,7 +141,7 @@ def _train_parser(sub) -> None:
         "--tensorboard",
         action="store_true",
         help="also log the metrics.csv columns as TensorBoard scalars in each run folder's "
-        'tensorboard/ (momba runs; needs pip install "momba[tensorboard]")',
+        'tensorboard/ (momba runs; needs pip install -e ".[tensorboard]")',
     )
 
 
@@ -312,20 +323,25 @@ def _cmd_train(args: argparse.Namespace) -> int:
         from momba.envs import num_objectives, validate_env_id
         from momba.evaluation.preferences import check_num_preferences
 
-        if not any(item.strip().startswith("env_id") for item in args.overrides):
+        if not any(item.strip().startswith("env_") for item in args.overrides):
             validate_env_id(args.env_id)  # first: --eval-prefs is checked against its objectives
             d = num_objectives(args.env_id)
             check_num_preferences(args.eval_prefs, d, "--eval-prefs", args.env_id)
         config = build_config(args)
-        validate_env_id(config.env_id)
+        validate_env_id(config.env_id, config.env_kwargs)
         flag = "--eval-prefs" if config.eval_prefs == args.eval_prefs else "eval_prefs"
-        check_num_preferences(config.eval_prefs, num_objectives(config.env_id), flag, config.env_id)
+        d = num_objectives(config.env_id, config.env_kwargs)
+        check_num_preferences(config.eval_prefs, d, flag, config.env_id)
         seeds = args.seeds or [config.seed]
         out = args.out
         if out is None:
             name = config.env_id.replace("/", "-")
             tag = f"s{config.seed}" if args.seeds is None else f"s{seeds[0]}-{seeds[-1]}"
             out = Path("runs") / f"{name}-{args.preset}-{tag}-{time.strftime('%Y%m%d-%H%M%S')}"
+        args.out = out  # the Ctrl-C message names it
+        from momba.training.files import check_writable
+
+        check_writable(out, "--out", directory=True)  # before the env is built or anything compiles
         entry = algorithm(config.algo)
         if args.seeds is not None and not entry.seeds_together:
             entry.refuse("seeds", out)
@@ -361,7 +377,10 @@ def _check_evaluate(args: argparse.Namespace) -> Algorithm:
     if args.seed < 0:
         raise ValueError(f"--seed {args.seed} is invalid; allowed: an integer >= 0")
     check_num_preferences(
-        args.eval_prefs, num_objectives(config.env_id), "--eval-prefs", config.env_id
+        args.eval_prefs,
+        num_objectives(config.env_id, config.env_kwargs),
+        "--eval-prefs",
+        config.env_id,
     )
     read_checkpoint_meta(folder.checkpoint_path)
     return entry
@@ -526,15 +545,48 @@ def _version() -> str:
     return __version__
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block), as every other momba error."""
+
+    def error(self, message: str):  # type: ignore[override]
+        """Print ``PROG: error: MESSAGE (see PROG --help)`` on one line and exit with 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+#: A value that starts like a negative number (``-0.2,0.7,0.5``, ``-5``, ``-.5``).
+_NEGATIVE = re.compile(r"^-(\d|\.\d)")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``["--pref", "-0.2,0.7"]`` as ``["--pref=-0.2,0.7"]``, so argparse reads it as a value.
+
+    argparse takes ``-0.2,0.7,0.5`` for an option (it is not one plain number), and then
+    says the flag "expected one argument" without naming the value. Only values after a
+    ``--long`` flag are joined; a flag that takes no value then says so, naming it.
+    """
+    out: list[str] = []
+    for item in argv:
+        if out and _NEGATIVE.match(item) and out[-1].startswith("--") and "=" not in out[-1]:
+            out[-1] = f"{out[-1]}={item}"
+        else:
+            out.append(item)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``momba`` command."""
     description = __doc__.splitlines()[0].replace("``", "")  # no reST markup in --help
-    parser = argparse.ArgumentParser(prog="momba", description=description)
+    parser = _Parser(prog="momba", description=description)
     parser.add_argument("--version", action="version", version=f"momba {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     _train_parser(sub)
     _evaluate_parser(sub)
-    sub.add_parser("presets", help="list the named configs")
+    sub.add_parser(
+        "presets",
+        help="list the named configs",
+        description="List the named configs (presets) with a one-line description each; "
+        "train one with momba train --preset NAME, see docs/variants.md.",
+    )
     _params_parser(sub)
     from momba import experiments, report
     from momba.deploy import cli as deploy
@@ -542,7 +594,7 @@ def main(argv: list[str] | None = None) -> int:
     experiments.add_parser(sub)
     report.add_parser(sub)
     deploy.add_parsers(sub)  # pick, play, export
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     commands = {
         "train": _cmd_train,
         "evaluate": _cmd_evaluate,
@@ -560,8 +612,13 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt:
+        run = getattr(args, "resume", None) or getattr(args, "out", None)
+        again = ""
+        if args.command == "train" and run is not None:
+            again = f"; continue with: momba train --resume {run}"
         print(
-            "momba: interrupted; finished results and the last checkpoint are kept", file=sys.stderr
+            f"momba: interrupted; finished results and the last checkpoint are kept{again}",
+            file=sys.stderr,
         )
         return 130
     except ValueError as e:  # every user-input error is a one-line ValueError

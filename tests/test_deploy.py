@@ -9,6 +9,7 @@ import textwrap
 import numpy as np
 import pytest
 
+import momba
 from momba.cli import main
 from momba.deploy.html import front_html
 from momba.deploy.pick import pick
@@ -65,8 +66,66 @@ def test_pick_errors_are_one_line(trained_run, capsys):
     assert "jump=1e+06 is unsatisfiable" in err and f"{best:.6g}" in err
     assert main(["pick", str(trained_run), "--maximize", "height"]) == 2
     assert "allowed: forward, jump or an index 0..1" in capsys.readouterr().err
-    assert main(["pick", str(trained_run), "--weights", "0.5,0.6"]) == 2
-    assert "sums to 1.1" in capsys.readouterr().err
+    assert main(["pick", str(trained_run), "--weights", "0.5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "momba: error: --weights 0.5 has 1 weight(s); allowed: 2 comma-separated non-negative "
+        "numbers, one per objective (forward, jump), e.g. 0.5,0.5 (scaled to sum to 1)"
+    )
+    assert main(["pick", str(trained_run), "--weights", "0,0"]) == 2
+    assert "--weights 0,0 is invalid; allowed: 2 comma-separated" in capsys.readouterr().err
+    assert main(["pick", str(trained_run), "--maximize", "0", "--at-least", "jump=1"] + [
+        "--at-least", "1=-5"
+    ]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert "--at-least jump=-5 repeats jump (already jump=1); allowed: one bound" in err
+
+
+def test_pick_scales_weights_to_sum_to_1_and_says_so(trained_run, capsys):
+    raw = _stored_front(trained_run)
+    assert main(["pick", str(trained_run), "--weights", "0.5,0.6", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "--weights 0.5,0.6 scaled to sum to 1: 0.4545,0.5455" in captured.err
+    out = json.loads(captured.out)
+    np.testing.assert_allclose(out["rule"]["weights"], [5 / 11, 6 / 11])
+    assert out["index"] == int(np.argmax(raw["returns"] @ [0.5, 0.6]))
+    assert main(["pick", str(trained_run), "--weights", "0.3,0.7"]) == 0
+    assert "scaled" not in capsys.readouterr().err  # already on the simplex: no echo
+
+
+def test_pick_from_a_re_evaluation_and_warn_of_an_old_front(trained_run, tmp_path, capsys):
+    import shutil as sh
+
+    run = tmp_path / "run"
+    sh.copytree(trained_run, run)
+    raw = _stored_front(run)
+    other = dict(raw, returns=raw["returns"][::-1].copy())  # a front whose argmax differs
+    (run / "evaluations").mkdir()
+    np.savez(run / "evaluations" / "step_000000120-p5-e2-s0.npz", **other)
+    assert main(["pick", str(run), "--maximize", "forward", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "--from evaluations/step_000000120-p5-e2-s0.npz" in captured.err  # the hint
+    first = json.loads(captured.out)["index"]
+    args = ["pick", str(run), "--maximize", "forward", "--json"]
+    assert main([*args, "--from", "evaluations/step_000000120-p5-e2-s0.npz"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["index"] == 4 - first and captured.err == ""
+    assert main([*args, "--from", "nope.npz"]) == 2
+    err = capsys.readouterr().err
+    assert "--from nope.npz is not an evaluation of" in err
+    assert "allowed: evaluations/step_000000120-p5-e2-s0.npz" in err
+    (run / "fronts" / "step_000000120.npz").rename(run / "fronts" / "step_000000060.npz")
+    assert main(["pick", str(run), "--weights", "1,0"]) == 0
+    assert (
+        "warning: the front is of step 60 but the checkpoint that play and export load is of "
+        "step 120"
+    ) in capsys.readouterr().err
+
+
+def test_a_missing_run_folder_does_not_exist(tmp_path, capsys):
+    for command in (["pick", "--weights", "1,1"], ["play", "--pref", "1,1"]):
+        assert main([command[0], str(tmp_path / "nope"), *command[1:]]) == 2
+        assert f"{tmp_path / 'nope'} does not exist" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------------------ html
@@ -101,6 +160,55 @@ def test_pick_html_is_a_self_contained_interactive_scatter(trained_run, tmp_path
     assert figure[1]["name"] == "chosen" and len(_array(figure[1]["x"])) == 1
 
 
+def test_the_front_page_gives_each_points_play_command_and_marks_dominated_ones(
+    trained_run, tmp_path, capsys
+):
+    page = tmp_path / "front.html"
+    assert main(["pick", str(trained_run), "--weights", "0.5,0.5", "--html", str(page)]) == 0
+    capsys.readouterr()
+    html = page.read_text()
+    call = html.split("Plotly.newPlot(", 1)[1]
+    figure, _ = json.JSONDecoder().raw_decode(call[call.index("[") :])
+    raw = _stored_front(trained_run)
+    r = raw["returns"]
+    by_hand = [
+        bool(any((r[j] >= r[i]).all() and (r[j] > r[i]).any() for j in range(len(r))))
+        for i in range(len(r))
+    ]
+    points = figure[0]
+    assert points["marker"]["symbol"] == ["circle-open" if x else "circle" for x in by_hand]
+    for i, w in enumerate(raw["preferences"]):
+        command = f"momba play {trained_run} --pref " + ",".join(f"{x:.6g}" for x in w)
+        assert points["customdata"][i] == command
+        assert points["text"][i].endswith(command)  # in the hover text too
+        assert f"<code>{command}</code>" in html  # and in the table, to copy
+        assert ("dominated by another" in points["text"][i]) == by_hand[i]
+    assert "plotly_click" in html and 'id="momba-command"' in html
+    assert "document.getElementById('momba-front')" in html  # the click script found the plot
+    # the command plays the point: its first episode's return is the evaluation's
+    pref = points["customdata"][2].split("--pref ")[1]
+    seed = 3 + 2 * 2  # the run's seed + row * episodes: the evaluator's reset seed
+    args = ["play", str(trained_run), "--pref", pref, "--episodes", "1", "--seed", str(seed)]
+    assert main(args) == 0
+    forward = float(capsys.readouterr().out.split("forward ")[1].split(",")[0])
+    assert forward == pytest.approx(raw["episode_returns"][2, 0, 0], rel=1e-5)
+
+
+def test_three_objectives_are_coloured_by_the_whole_preference():
+    from momba.deploy.html import preference_colors
+
+    prefs = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [1 / 3, 1 / 3, 1 / 3], [0.5, 0.5, 0]])
+    assert preference_colors(prefs) == [
+        "rgb(255,0,0)", "rgb(0,255,0)", "rgb(0,0,255)", "rgb(255,255,255)", "rgb(255,255,0)"
+    ]  # fmt: skip
+    returns = prefs * [100.0, 50.0, 10.0]
+    html = front_html(prefs, returns, np.ones_like(returns), ["forward", "jump", "energy"], "t")
+    call = html.split("Plotly.newPlot(", 1)[1]
+    figure, _ = json.JSONDecoder().raw_decode(call[call.index("[") :])
+    assert figure[0]["marker"]["color"] == preference_colors(prefs)
+    assert "red = weight on forward, green = weight on jump, blue = weight on energy" in html
+
+
 @pytest.mark.skipif(
     not shutil.which("chromium-headless-shell"), reason="no headless Chromium (Debian package)"
 )
@@ -126,9 +234,19 @@ def test_three_objectives_are_a_3d_scatter():
     prefs = equally_spaced_preferences(3, 10)
     returns = prefs * [100.0, 50.0, -10.0]
     html = front_html(prefs, returns, np.ones_like(returns), ["forward", "jump", "energy"], "t")
-    assert '"type":"scatter3d"' in html
-    assert '"zaxis":{"title":{"text":"energy"}}' in html
-    assert "energy: -10 ± 1" in html or "energy: -0 ± 1" in html
+    call = html.split("Plotly.newPlot(", 1)[1]
+    data = call[call.index("[") :]
+    figure, end = json.JSONDecoder().raw_decode(data)
+    rest = data[end:]
+    layout, _ = json.JSONDecoder().raw_decode(rest[rest.index("{") :])
+    points = figure[0]
+    assert points["type"] == "scatter3d"  # what the page shows, not how plotly escapes it
+    assert layout["scene"]["zaxis"]["title"]["text"] == "energy"
+    corner = int(np.flatnonzero(prefs[:, 2] == 1.0)[0])
+    assert "energy: -10 ± 1" in points["text"][corner]
+    zero = int(np.flatnonzero(prefs[:, 2] == 0.0)[0])
+    assert "energy: 0 ± 1" in points["text"][zero]  # not "-0"
+    assert not any(": -0 ±" in t for t in points["text"])
 
 
 # ------------------------------------------------------------------------------------ play
@@ -204,13 +322,52 @@ def test_onnx_export_matches_jax_and_runs_without_jax(trained_run, tmp_path, cap
         data = np.load({str(tmp_path / "inputs.npz")!r})
         action = session.run(["action"], {{"obs": data["obs"], "preference": data["preference"]}})
         np.save({str(tmp_path / "action.npy")!r}, action[0])
+        meta = session.get_modelmeta().custom_metadata_map  # what a C++/JS user reads too
+        with open({str(tmp_path / "meta.json")!r}, "w") as f:
+            json.dump(meta, f)
         assert "jax" not in sys.modules and "momba" not in sys.modules
         """
     )
-    subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path)
+    subprocess.run([sys.executable, "-c", "import json\n" + script], check=True, cwd=tmp_path)
     action = np.load(tmp_path / "action.npy")
     assert action.shape == (257, 3)
     np.testing.assert_allclose(action, policy.act(obs, prefs), rtol=0, atol=1e-5)
+    # self-describing: metadata_props and the policy card beside the file
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    assert meta["momba.env_id"] == "momba/Hopper-v4"
+    assert json.loads(meta["momba.objectives"]) == ["forward", "jump"]
+    assert json.loads(meta["momba.obs_dim"]) == 11 and json.loads(meta["momba.action_dim"]) == 3
+    assert json.loads(meta["momba.action_high"]) == [2.0, 2.0, 4.0]
+    assert json.loads(meta["momba.preference_dim"]) == 2
+    assert json.loads(meta["momba.training_step"]) == 120
+    assert meta["momba.config_digest"] == policy.config.digest()
+    assert "no check, no renormalisation" in meta["momba.preference"]
+    assert meta["momba.momba_version"] == momba.__version__
+    card = json.loads((tmp_path / "policy.json").read_text())
+    assert "policy card " + str(tmp_path / "policy.json") in line
+    raw = _stored_front(trained_run)
+    assert card["env_id"] == "momba/Hopper-v4" and card["front"]["step"] == 120
+    assert card["front"]["episodes"] == 2 and len(card["front"]["points"]) == 5
+    point = card["front"]["points"][3]
+    np.testing.assert_allclose(point["preference"], raw["preferences"][3])
+    np.testing.assert_allclose(point["mean"], raw["returns"][3])
+    np.testing.assert_allclose(point["std"], raw["episode_returns"][3].std(axis=0))
+
+
+def test_unwritable_outputs_are_refused_before_any_work(trained_run, tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    bad = blocker / "sub" / "p.onnx"
+    assert main(["export", str(trained_run), "--out", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        f"momba: error: --out {bad} cannot be written: {blocker} is a file, not a folder; "
+        "allowed: a file path under a writable folder"
+    )
+    assert main(["export", str(trained_run), "--out", str(tmp_path)]) == 2
+    assert f"--out {tmp_path} is a folder; allowed: a writable file path" in (
+        capsys.readouterr().err
+    )
 
 
 def test_report_writes_an_interactive_front(trained_run, tmp_path):
@@ -239,10 +396,50 @@ def test_a_missing_extra_is_a_one_line_install_hint(trained_run, tmp_path, monke
     monkeypatch.setitem(sys.modules, "jax2onnx", None)  # as if momba[deploy] were not installed
     assert main(["export", str(trained_run), "--out", str(tmp_path / "p.onnx")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.endswith('install it with: pip install "momba[deploy]" (missing module: jax2onnx)')
+    assert err.endswith(
+        'install it with: pip install -e ".[deploy]" in the momba checkout (missing module: '
+        "jax2onnx)"
+    )
     assert "\n" not in err and not (tmp_path / "p.onnx").exists()
     monkeypatch.setitem(sys.modules, "imageio", None)
     monkeypatch.setitem(sys.modules, "imageio.v2", None)
     video = ["--video", str(tmp_path / "v.mp4"), "--max-steps", "2", "--episodes", "1"]
     assert main(["play", str(trained_run), "--pref", "0.5,0.5", *video]) == 2
-    assert 'pip install "momba[video]"' in capsys.readouterr().err
+    assert 'pip install -e ".[video]"' in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")
+def test_a_video_larger_than_mujocos_default_buffer(trained_run, tmp_path, capsys):
+    import imageio.v3 as iio
+
+    video = tmp_path / "big.mp4"  # 700x500 > MuJoCo's default 640x480 offscreen buffer
+    args = ["play", str(trained_run), "--pref", "1,0", "--episodes", "1", "--max-steps", "1"]
+    assert main([*args, "--video", str(video), "--size", "700x500"]) == 0
+    assert f"video: {video} (1 frames, 700x500)" in capsys.readouterr().out
+    assert iio.imread(video).shape == (1, 500, 700, 3)
+
+
+def test_video_paths_are_checked_first_and_the_fallback_is_named(
+    trained_run, tmp_path, monkeypatch, capsys
+):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    args = ["play", str(trained_run), "--pref", "1,0", "--episodes", "1", "--max-steps", "2"]
+    assert main([*args, "--video", str(blocker / "v.mp4")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"momba: error: --video {blocker / 'v.mp4'} cannot be written")
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # as without imageio-ffmpeg
+    assert main([*args, "--video", str(tmp_path / "h3.mp4"), "--size", "32x32"]) == 0
+    captured = capsys.readouterr()
+    assert f"video: {tmp_path / 'h3.gif'} (2 frames, 32x32)" in captured.out
+    assert 'pip install -e ".[video]"' in captured.err
+    assert (tmp_path / "h3.gif").stat().st_size > 0 and not (tmp_path / "h3.mp4").exists()
+
+
+def test_a_render_error_names_its_cause():
+    from momba.deploy.play import _render_error
+
+    gl = str(_render_error(RuntimeError("gladLoadGL error: failed to create EGL context")))
+    assert "apt-get install libegl1" in gl
+    other = str(_render_error(ValueError("frame buffer too small")))
+    assert other == "rendering the env failed: ValueError: frame buffer too small"

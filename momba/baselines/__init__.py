@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 BASELINE_ALGOS: tuple[str, ...] = tuple(a.name for a in ALGORITHMS.values() if a.baseline)
 
 #: The install command printed by :func:`require_extra`.
-INSTALL_HINT = 'pip install "momba[baselines]"'
+INSTALL_HINT = 'pip install -e ".[baselines]"'
 
 # Modules a run of each algo imports (the ones whose absence means "extra not installed").
 _REQUIRED: dict[str, tuple[str, ...]] = {
@@ -59,7 +59,7 @@ def require_extra(algo: str) -> None:
 
     Raises:
         ValueError: ``algo 'gpi-ls' needs the baselines extra; install it with:
-            pip install "momba[baselines]"`` (with the missing module named), when torch or
+            pip install -e ".[baselines]"`` (with the missing module named), when torch or
             morl-baselines (or one of its dependencies, e.g. pycddlib for GPI-LS) is missing;
             or when ``algo`` is not a baseline.
     """
@@ -116,10 +116,9 @@ def train_baseline(
 
     if out is not None:  # checked before the library loads or anything is written
         RunFolder(out).check_new(config.to_dict())
-    validate_env_id(config.env_id)
-    check_num_preferences(
-        config.eval_prefs, num_objectives(config.env_id), "eval_prefs", config.env_id
-    )
+    validate_env_id(config.env_id, config.env_kwargs)
+    d = num_objectives(config.env_id, config.env_kwargs)
+    check_num_preferences(config.eval_prefs, d, "eval_prefs", config.env_id)
     require_extra(config.algo)
     module = importlib.import_module(f"momba.baselines.{config.algo.replace('-', '_')}")
     # one writer: the session holds the folder's lock (a folder it created is removed again

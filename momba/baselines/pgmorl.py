@@ -271,7 +271,7 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
 
     config = prepare_config(config)
     ctor, loop = settings(config, options)
-    probe = seeded_env(config.env_id, config.seed)
+    probe = seeded_env(config.env_id, config.seed, config.env_kwargs)
     d = int(probe.unwrapped.reward_space.shape[0])
     probe.close()
     if d not in (2, 3):
@@ -308,7 +308,9 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
         if loop["policy_eval_episodes"] != TRAIN_DEFAULTS["policy_eval_episodes"]:
             _set_policy_eval_episodes(agent, loop["policy_eval_episodes"])
         wrappers = _normalisers(agent.env)
-        eval_env = _LiveNormalised(seeded_env(config.env_id, config.seed + 1), wrappers)
+        eval_env = _LiveNormalised(
+            seeded_env(config.env_id, config.seed + 1, config.env_kwargs), wrappers
+        )
         recorder = Recorder(config, folder, agent.reward_dim, agent.gamma, progress)
         k = config.eval_episodes
 

@@ -60,6 +60,7 @@ def _evaluate(
         seed=seed,
         gamma=config.agent.gamma,
         progress=progress,
+        env_kwargs=config.env_kwargs,
     )
     record = {"step": step, **front.metrics()}
     RunFolder(run_dir).write_evaluation(

@@ -174,9 +174,9 @@ def pinned_closure(root: str = "momba", extras: tuple[str, ...] = ()) -> list[st
     from packaging.requirements import Requirement
     from packaging.utils import canonicalize_name
 
-    installed = {
-        canonicalize_name(d.metadata["Name"]): d for d in importlib.metadata.distributions()
-    }
+    installed: dict[str, importlib.metadata.Distribution] = {}
+    for dist in importlib.metadata.distributions():  # sys.path order: the first one imports
+        installed.setdefault(canonicalize_name(dist.metadata["Name"]), dist)
     seen: set[tuple[str, frozenset[str]]] = set()
     stack = [(canonicalize_name(root), frozenset(extras))]
     while stack:

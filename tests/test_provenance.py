@@ -90,3 +90,17 @@ def test_describe_machine_names_the_cpu_and_versions(tmp_path):
     line = describe_machine()
     assert line.startswith(f"cpu {cpu_info()['model']} ({cpu_info()['cores']} cores; ")
     assert f"jax {jax.__version__}" in line and "\n" not in line
+
+
+def test_pinned_closure_pins_the_distribution_that_imports(tmp_path, monkeypatch):
+    # setuptools puts its _vendor folder (with its own packaging-*.dist-info) on sys.path;
+    # the pin must be the version `import packaging` gets: the first on sys.path
+    import sys
+
+    import packaging
+
+    vendored = tmp_path / "vendor" / "packaging-99.0.dist-info"
+    vendored.mkdir(parents=True)
+    (vendored / "METADATA").write_text("Metadata-Version: 2.1\nName: packaging\nVersion: 99.0\n")
+    monkeypatch.setattr(sys, "path", [*sys.path, str(tmp_path / "vendor")])
+    assert f"packaging=={packaging.__version__}" in pinned_closure("momba", ("dev",))

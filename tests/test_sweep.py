@@ -416,12 +416,16 @@ def _trial_process(trial_id: str) -> psutil.Process | None:
 
 
 def _kill_mid_run(folder: Path, trial_id: str, timeout: float = 600.0) -> int:
-    """SIGKILL the worker of a trial once it has written a mid-run checkpoint."""
+    """SIGKILL the worker of a trial once it has written a mid-run checkpoint (past step 0:
+    every run checkpoints its initial state first)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if (folder / "checkpoint.npz").is_file():
             meta = read_checkpoint_meta(folder / "checkpoint.npz")
             assert not meta["finished"], "the trial finished before it could be killed"
+            if int(meta["step"]) == 0:
+                time.sleep(0.01)
+                continue
             proc = _trial_process(trial_id)
             if proc is not None:
                 proc.kill()

@@ -16,8 +16,11 @@ against :data:`ALGOS`, the run folder asks whether a run can be resumed) without
 import climbing back up, and importing momba never imports the baselines' torch or
 morl-baselines (the optional extra ``momba[baselines]``).
 
-Adding a baseline is one entry here (its ``train`` is a function
-``(config, out, progress=...) -> TrainResult``) and its module in :mod:`momba.baselines`.
+Adding a baseline is one entry here (``train="momba.baselines:train_baseline"``,
+``module=`` the module holding its algorithm, ``requires=`` the modules it imports,
+``baseline=True``) and that module, whose ``train(run)`` is the algorithm only: the shared
+:class:`momba.baselines.session.BaselineRun` does the folder, the session, the recorder, the
+final evaluation and the result (docs/architecture.md, "A new baseline").
 """
 
 from __future__ import annotations
@@ -58,6 +61,10 @@ class Algorithm:
         load: ``fn(run_dir, step)`` returning a :class:`momba.policy.Policy`, or ``None``.
         seeds_together: several seeds train in one process (one vmapped update).
         baseline: a method of ``momba[baselines]`` (its refusals say so).
+        module: a baseline's module, whose ``train(run)`` trains it inside a
+            :class:`momba.baselines.session.BaselineRun` (required with ``baseline``).
+        requires: modules a run imports; a missing one is the one-line "needs the
+            baselines extra" error of :func:`momba.baselines.require_extra`.
     """
 
     name: str
@@ -68,6 +75,15 @@ class Algorithm:
     load: str | None = None
     seeds_together: bool = False
     baseline: bool = False
+    module: str | None = None
+    requires: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.baseline and not self.module:
+            raise ValueError(
+                f"baseline algo {self.name!r} has module={self.module!r}; "
+                "allowed: the name of the module whose train(run) trains it"
+            )
 
     def can(self, action: Action) -> bool:
         """Whether a run of this algorithm can be asked ``action``."""
@@ -168,24 +184,32 @@ ALGORITHMS: dict[str, Algorithm] = {
             "capql-mb",
             "CAPQL of morl-baselines",
             train="momba.baselines:train_baseline",
+            module="momba.baselines.capql_mb",
+            requires=("torch", "morl_baselines.multi_policy.capql.capql"),
             baseline=True,
         ),
         Algorithm(
             "gpi-ls",
             "GPI-LS of morl-baselines",
             train="momba.baselines:train_baseline",
+            module="momba.baselines.gpi_ls",
+            requires=("torch", "morl_baselines.multi_policy.gpi_pd.gpi_pd_continuous_action"),
             baseline=True,
         ),
         Algorithm(
             "pgmorl",
             "PGMORL of morl-baselines",
             train="momba.baselines:train_baseline",
+            module="momba.baselines.pgmorl",
+            requires=("torch", "morl_baselines.multi_policy.pgmorl.pgmorl"),
             baseline=True,
         ),
         Algorithm(
             "dpmorl",
             "DPMORL on Stable-Baselines3 PPO",
             train="momba.baselines:train_baseline",
+            module="momba.baselines.dpmorl",
+            requires=("torch", "stable_baselines3"),
             baseline=True,
         ),
     )
@@ -204,7 +228,7 @@ def algorithm(name: str) -> Algorithm:
     try:
         return ALGORITHMS[name]
     except (KeyError, TypeError):
-        raise ValueError(f"algo={name!r} is unknown; allowed: {', '.join(ALGOS)}") from None
+        raise ValueError(f"algo={name!r} is unknown; allowed: {', '.join(ALGORITHMS)}") from None
 
 
 def refusal(algo: str, action: Refusal, path: str | Path | None) -> str:

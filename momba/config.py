@@ -15,7 +15,7 @@ import types
 import typing
 from typing import Any, Literal
 
-from momba.algorithms import ALGOS  # the algo names: the registry keeps them
+from momba.algorithms import ALGOS, algorithm  # noqa: F401 (ALGOS: the registry keeps the names)
 
 Architecture = Literal["simba", "mlp"]
 CriticLoss = Literal["ce", "mse"]
@@ -191,8 +191,7 @@ class Config:
             raise ValueError(f"agent.gamma={a.gamma} is invalid; allowed: a number in [0, 1]")
         if not 0.0 < a.tau <= 1.0:
             raise ValueError(f"agent.tau={a.tau} is invalid; allowed: a number in (0, 1]")
-        if self.algo not in ALGOS:
-            raise ValueError(f"algo={self.algo!r} is unknown; allowed: {', '.join(ALGOS)}")
+        algorithm(self.algo)  # the registry's one-line error for an unknown algo
         if not self.label or any(c in self.label for c in "/\\"):
             raise ValueError(
                 f"label={self.label!r} is invalid; allowed: a non-empty name without slashes"

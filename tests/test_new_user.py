@@ -89,24 +89,7 @@ def test_failed_baseline_start_leaves_no_folder(tmp_path, monkeypatch, no_build,
     with pytest.raises(ValueError, match=r"eval_prefs=2 is invalid; allowed: an integer >= 3"):
         momba.baselines.train_baseline(config, out)
     assert not out.exists()
-
-    def fails_after_writing(config, out, *, progress, options):  # as the library can
-        RunFolder(out).create(config.to_dict(), "test")
-        (Path(out) / "baseline.log").write_text("started\n")
-        raise ValueError("the library failed")
-
-    fake = types.SimpleNamespace(train=fails_after_writing)
-    monkeypatch.setattr(
-        momba.baselines, "importlib", types.SimpleNamespace(import_module=lambda n: fake)
-    )
-    config = tiny(algo="pgmorl")
-    for folder, existed in ((tmp_path / "new", False), (tmp_path / "empty", True)):
-        if existed:
-            folder.mkdir()
-        for _ in range(2):  # the same start again gets the same error, not "already holds"
-            with pytest.raises(ValueError, match="the library failed"):
-                momba.baselines.train_baseline(config, folder)
-        assert folder.exists() == existed and (not existed or not any(folder.iterdir()))
+    # a start that fails after writing: tests/test_baseline_template.py (a toy baseline)
 
 
 def test_negative_seed_is_a_one_line_error(capsys, no_build):

@@ -22,7 +22,7 @@ import importlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from momba.algorithms import ALGORITHMS, refusal
+from momba.algorithms import ALGORITHMS, Algorithm, refusal
 
 if TYPE_CHECKING:
     from momba.config import Config
@@ -34,21 +34,16 @@ BASELINE_ALGOS: tuple[str, ...] = tuple(a.name for a in ALGORITHMS.values() if a
 #: The install command printed by :func:`require_extra`.
 INSTALL_HINT = 'pip install "momba[baselines]"'
 
-# Modules a run of each algo imports (the ones whose absence means "extra not installed").
-_REQUIRED: dict[str, tuple[str, ...]] = {
-    "capql-mb": ("torch", "morl_baselines.multi_policy.capql.capql"),
-    "gpi-ls": ("torch", "morl_baselines.multi_policy.gpi_pd.gpi_pd_continuous_action"),
-    "pgmorl": ("torch", "morl_baselines.multi_policy.pgmorl.pgmorl"),
-    "dpmorl": ("torch", "stable_baselines3"),
-}
 
-
-def _check_algo(algo: str) -> None:
-    if algo not in BASELINE_ALGOS:
+def _check_algo(algo: str) -> Algorithm:
+    entry = ALGORITHMS.get(algo) if isinstance(algo, str) else None
+    if entry is None or not entry.baseline:
+        allowed = ", ".join(a.name for a in ALGORITHMS.values() if a.baseline)
         raise ValueError(
-            f"algo={algo!r} is not a baseline; allowed: {', '.join(BASELINE_ALGOS)} "
+            f"algo={algo!r} is not a baseline; allowed: {allowed} "
             "(algo 'momba' trains with momba.train)"
         )
+    return entry
 
 
 def require_extra(algo: str) -> None:
@@ -63,8 +58,7 @@ def require_extra(algo: str) -> None:
             morl-baselines (or one of its dependencies, e.g. pycddlib for GPI-LS) is missing;
             or when ``algo`` is not a baseline.
     """
-    _check_algo(algo)
-    for module in _REQUIRED[algo]:
+    for module in _check_algo(algo).requires:
         try:
             importlib.import_module(module)
         except ImportError as e:
@@ -108,10 +102,12 @@ def train_baseline(
         ValueError: one line, for a config that is not a baseline's, a missing extra
             (see :func:`require_extra`), an unknown option, or an unusable env id.
     """
-    _check_algo(config.algo)
+    entry = _check_algo(config.algo)
     config.validate()
+    from momba.baselines.session import BaselineRun
     from momba.envs import num_objectives, validate_env_id
     from momba.evaluation.preferences import check_num_preferences
+    from momba.training.result import TrainResult
     from momba.training.run_folder import RunFolder
 
     if out is not None:  # checked before the library loads or anything is written
@@ -121,18 +117,53 @@ def train_baseline(
         config.eval_prefs, num_objectives(config.env_id), "eval_prefs", config.env_id
     )
     require_extra(config.algo)
-    module = importlib.import_module(f"momba.baselines.{config.algo.replace('-', '_')}")
+    algo = _algorithm_module(entry)
     # one writer: the session holds the folder's lock (a folder it created is removed again
     # on release when a failed start emptied it)
     with contextlib.nullcontext() if out is None else RunFolder(out).lock():
         if out is not None:
             RunFolder(out).check_new(config.to_dict())  # again, now that nobody else writes
         try:
-            return module.train(config, out, progress=progress, options=dict(options or {}))
+            with BaselineRun(config, out, progress, dict(options or {})) as run:
+                trained = algo.train(run)
+                if run.recorder.last_step() != trained.step:
+                    trained.evaluate()  # the final policy, if not evaluated yet
         except Exception:
             if out is not None:
                 _remove_failed_start(Path(out))
             raise
+    folder = run.folder
+    return TrainResult(
+        run.config,
+        run.recorder.rows,
+        run.recorder.front,
+        trained.num_params,
+        folder.path if folder else None,
+    )
+
+
+def _algorithm_module(entry: Algorithm) -> Any:
+    """The module named by ``entry.module``, imported, with its ``train(run)``.
+
+    Raises:
+        ValueError: one line, when the module does not exist or has no ``train``.
+    """
+    name = str(entry.module)
+    try:
+        module = importlib.import_module(name)
+    except ModuleNotFoundError as e:
+        if e.name is None or not (name == e.name or name.startswith(e.name + ".")):
+            raise  # the module exists; something it imports is missing
+        raise ValueError(
+            f"algo {entry.name!r} names module={name!r} in momba.algorithms, which does not "
+            "exist; allowed: an importable module with train(run)"
+        ) from None
+    if not callable(getattr(module, "train", None)):
+        raise ValueError(
+            f"algo {entry.name!r}: module {name!r} has no train(run); allowed: a module "
+            "whose train(run: BaselineRun) -> Trained trains the baseline"
+        )
+    return module
 
 
 def _remove_failed_start(out: Path) -> None:

@@ -10,24 +10,20 @@ evaluation point). Each evaluation runs the deterministic action ``tanh(mean)`` 
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from momba.baselines.evaluation import Recorder, eval_points
+from momba.baselines.evaluation import eval_points
 from momba.baselines.policies import capql_policy
 from momba.baselines.session import (
+    BaselineRun,
+    Trained,
     count_params,
-    create_folder,
     library_info,
-    offline_session,
-    prepare_config,
     seeded_env,
-    split_options,
     tick_on_update,
 )
-from momba.config import Config
 
 #: ``CAPQL.__init__`` defaults of morl-baselines 1.3.0 (tests check they still match).
 DEFAULTS: dict[str, Any] = {
@@ -48,47 +44,41 @@ DEFAULTS: dict[str, Any] = {
 TRAIN_DEFAULTS: dict[str, Any] = {}
 
 
-def train(config: Config, out: str | Path | None, *, progress: bool, options: dict[str, Any]):
+def train(run: BaselineRun) -> Trained:
     """Train and evaluate CAPQL; see :func:`momba.baselines.train_baseline`."""
     from morl_baselines.multi_policy.capql.capql import CAPQL
 
-    from momba.training.result import TrainResult
-
-    config = prepare_config(config)
-    ctor, _ = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)
-    record = {
-        **library_info(CAPQL),
-        "hyperparameters": ctor,
-        "overrides": options,
-        "evaluation": "general policy: tanh(mean) for eval_prefs x eval_episodes, undiscounted",
-    }
-    folder = create_folder(config, out, record)
-    with offline_session(folder, config.seed):
-        env = seeded_env(config.env_id, config.seed)
-        agent = CAPQL(env, **ctor, log=False, seed=config.seed, device="cpu")
-        recorder = Recorder(config, folder, agent.reward_dim, agent.gamma, progress)
-        tick_on_update(agent, recorder)
-        act = capql_policy(agent)
-        ref_point = np.zeros(agent.reward_dim)  # used by CAPQL.train only when logging to W&B
-        try:
-            if config.eval_at_start:
-                recorder.evaluate_general(0, 0, act)
-            for point in eval_points(config):
-                agent.train(
-                    total_timesteps=point - agent.global_step,
-                    eval_env=None,
-                    ref_point=ref_point,
-                    reset_num_timesteps=False,
-                )
-                recorder.evaluate_general(agent.global_step, agent.num_episodes, act)
-        finally:
-            recorder.close()
-            env.close()
+    config = run.config
+    ctor, _ = run.settings(DEFAULTS, TRAIN_DEFAULTS)
+    run.start(
+        {
+            **library_info(CAPQL),
+            "hyperparameters": ctor,
+            "overrides": run.options,
+            "evaluation": (
+                "general policy: tanh(mean) for eval_prefs x eval_episodes, undiscounted"
+            ),
+        }
+    )
+    env = run.closing(seeded_env(config.env_id, config.seed))
+    agent = CAPQL(env, **ctor, log=False, seed=config.seed, device="cpu")
+    recorder = run.make_recorder(agent.reward_dim, agent.gamma)
+    tick_on_update(agent, recorder)
+    act = capql_policy(agent)
+    ref_point = np.zeros(agent.reward_dim)  # used by CAPQL.train only when logging to W&B
+    if config.eval_at_start:
+        recorder.evaluate_general(0, 0, act)
+    for point in eval_points(config):
+        agent.train(
+            total_timesteps=point - agent.global_step,
+            eval_env=None,
+            ref_point=ref_point,
+            reset_num_timesteps=False,
+        )
+        recorder.evaluate_general(agent.global_step, agent.num_episodes, act)
     actor, critics = count_params(agent.policy), count_params(*agent.q_nets)
-    return TrainResult(
-        config,
-        recorder.rows,
-        recorder.front,
+    return Trained(
+        agent.global_step,
+        lambda: recorder.evaluate_general(agent.global_step, agent.num_episodes, act),
         {"actor": actor, "critics": critics, "total": actor + critics},
-        folder.path if folder else None,
     )

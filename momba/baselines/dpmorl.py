@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import time
 from functools import partial
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -52,12 +51,10 @@ import numpy as np
 
 from momba.baselines.evaluation import Recorder
 from momba.baselines.session import (
+    BaselineRun,
+    Trained,
     count_params,
-    create_folder,
-    offline_session,
-    prepare_config,
     seeded_env,
-    split_options,
 )
 from momba.baselines.utilities import (
     UtilityFunction,
@@ -465,15 +462,14 @@ def library_record() -> dict[str, Any]:
     }
 
 
-def train(config: Config, out: str | Path | None, *, progress: bool, options: dict[str, Any]):
+def train(run: BaselineRun) -> Trained:
     """Train and evaluate DPMORL; see :func:`momba.baselines.train_baseline`."""
     import json
 
     from momba.training.files import atomic_write
-    from momba.training.result import TrainResult
 
-    config = prepare_config(config)
-    ppo, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)
+    config, options = run.config, run.options
+    ppo, loop = run.settings(DEFAULTS, TRAIN_DEFAULTS)
     check_settings(ppo, loop)
     round_steps = ppo["n_steps"] * loop["num_envs"] * loop["num_policies"]
     rounds = -(-config.steps // round_steps)
@@ -501,63 +497,51 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
         ),
         "utilities": "utilities.npz and utilities.json in this folder",
     }
-    folder = create_folder(config, out, record)
-    with offline_session(folder, config.seed):
-        probe = seeded_env(config.env_id, config.seed)
-        d = int(probe.unwrapped.reward_space.shape[0])
-        probe.close()
-        # created first, so that wall_s counts the utility generation as training time
-        recorder = _Recorder(config, folder, d, ppo["gamma"], progress, normaliser=None)
-        t0 = time.perf_counter()
-        try:
-            run = DPMORLRun(config, ppo, loop)
-        except BaseException:
-            recorder.close()
-            raise
-        generation_s = time.perf_counter() - t0
+    run.start(record)
+    folder = run.folder
+    probe = seeded_env(config.env_id, config.seed)
+    d = int(probe.unwrapped.reward_space.shape[0])
+    probe.close()
+    # created first, so that wall_s counts the utility generation as training time
+    recorder = run.make_recorder(d, ppo["gamma"], _Recorder, normaliser=None)
+    t0 = time.perf_counter()
+    dpmorl = run.closing(DPMORLRun(config, ppo, loop))
+    generation_s = time.perf_counter() - t0
+    if folder is not None:
+        info = {"seed": config.seed, "seconds": round(generation_s, 3), **loop}
+        save_utilities(folder.path, dpmorl.utilities, info)
+    print(f"dpmorl: {len(dpmorl.utilities)} utility functions in {generation_s:.1f} s")
+    if loop["augment_state"]:
+        recorder._normaliser = dpmorl.normaliser
+    k = config.eval_episodes
+    act = population_policy(dpmorl.models, k)
+    labels = dpmorl.labels()
+
+    def evaluate() -> None:
+        recorder.evaluate_population(dpmorl.num_timesteps, dpmorl.episodes, act, labels)
         if folder is not None:
-            info = {"seed": config.seed, "seconds": round(generation_s, 3), **loop}
-            save_utilities(folder.path, run.utilities, info)
-        print(f"dpmorl: {len(run.utilities)} utility functions in {generation_s:.1f} s")
-        if loop["augment_state"]:
-            recorder._normaliser = run.normaliser
-        k = config.eval_episodes
-        act = population_policy(run.models, k)
-        labels = run.labels()
+            stats = {"step": dpmorl.num_timesteps, **dpmorl.normaliser.to_dict()}
+            atomic_write(folder.path / "normaliser.json", json.dumps(stats).encode())
 
-        def evaluate() -> None:
-            recorder.evaluate_population(run.num_timesteps, run.episodes, act, labels)
-            if folder is not None:
-                stats = {"step": run.num_timesteps, **run.normaliser.to_dict()}
-                atomic_write(folder.path / "normaliser.json", json.dumps(stats).encode())
-
-        try:
-            if config.eval_at_start:
-                evaluate()
-            next_eval = config.eval_every
-            while run.num_timesteps < config.steps:
-                for i in range(len(run.models)):
-                    info = run.train_policy(i)
-                    recorder.tick(run.num_timesteps)
-                    print(f"step {run.num_timesteps}: {json.dumps(info)}")
-                total = run.num_timesteps
-                if total >= next_eval or total >= config.steps:
-                    evaluate()
-                    next_eval = (total // config.eval_every + 1) * config.eval_every
-            if recorder.last_step() != run.num_timesteps:
-                evaluate()
-        finally:
-            recorder.close()
-            run.close()
-    per_policy = count_params(run.models[0].policy)
-    return TrainResult(
-        config,
-        recorder.rows,
-        recorder.front,
+    if config.eval_at_start:
+        evaluate()
+    next_eval = config.eval_every
+    while dpmorl.num_timesteps < config.steps:
+        for i in range(len(dpmorl.models)):
+            info = dpmorl.train_policy(i)
+            recorder.tick(dpmorl.num_timesteps)
+            print(f"step {dpmorl.num_timesteps}: {json.dumps(info)}")
+        total = dpmorl.num_timesteps
+        if total >= next_eval or total >= config.steps:
+            evaluate()
+            next_eval = (total // config.eval_every + 1) * config.eval_every
+    per_policy = count_params(dpmorl.models[0].policy)
+    return Trained(
+        dpmorl.num_timesteps,
+        evaluate,
         {
             "per_policy": per_policy,
-            "policies": len(run.models),
-            "total": per_policy * len(run.models),
+            "policies": len(dpmorl.models),
+            "total": per_policy * len(dpmorl.models),
         },
-        folder.path if folder else None,
     )

@@ -23,22 +23,18 @@ trained.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
-from momba.baselines.evaluation import Recorder, eval_points
+from momba.baselines.evaluation import eval_points
 from momba.baselines.policies import gpi_policy
 from momba.baselines.session import (
+    BaselineRun,
+    Trained,
     count_params,
-    create_folder,
     library_info,
-    offline_session,
-    prepare_config,
     seeded_env,
-    split_options,
     tick_on_update,
 )
-from momba.config import Config
 
 #: ``GPILSContinuousAction.__init__`` defaults of morl-baselines 1.3.0 (``dyna`` is fixed to
 #: ``False`` by that class, so the model-based ``dynamics_*`` settings do not apply).
@@ -71,7 +67,7 @@ TRAIN_DEFAULTS: dict[str, Any] = {
 }
 
 
-def train(config: Config, out: str | Path | None, *, progress: bool, options: dict[str, Any]):
+def train(run: BaselineRun) -> Trained:
     """Train and evaluate GPI-LS; see :func:`momba.baselines.train_baseline`."""
     from morl_baselines.common.evaluation import policy_evaluation_mo
     from morl_baselines.multi_policy.gpi_pd.gpi_pd_continuous_action import (
@@ -79,76 +75,66 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
     )
     from morl_baselines.multi_policy.linear_support.linear_support import LinearSupport
 
-    from momba.training.result import TrainResult
-
-    config = prepare_config(config)
-    ctor, loop = split_options(config.algo, options, DEFAULTS, TRAIN_DEFAULTS)
+    config = run.config
+    ctor, loop = run.settings(DEFAULTS, TRAIN_DEFAULTS)
     gpi_eval = bool(loop["gpi_evaluation"])
-    record = {
-        **library_info(GPILSContinuousAction),
-        "hyperparameters": {**ctor, "dyna": False},
-        "train": {**loop, "weight_selection_algo": "gpi-ls"},
-        "overrides": options,
-        "evaluation": (
-            "general policy: "
-            + ("GPI over the weight support" if gpi_eval else "pi(s, w)")
-            + " for eval_prefs x eval_episodes, undiscounted"
-        ),
-    }
-    folder = create_folder(config, out, record)
-    with offline_session(folder, config.seed):
-        env = seeded_env(config.env_id, config.seed)
-        eval_env = seeded_env(config.env_id, config.seed + 1)  # GPI-LS' own evaluations
-        agent = GPILSContinuousAction(env, **ctor, log=False, seed=config.seed, device="cpu")
-        recorder = Recorder(config, folder, agent.reward_dim, agent.gamma, progress)
-        tick_on_update(agent, recorder)
-        act = gpi_policy(agent, gpi=gpi_eval)
-        support = LinearSupport(num_objectives=agent.reward_dim, epsilon=None)
-        rep = int(loop["num_eval_episodes_for_front"])
-        points = eval_points(config)
-        try:
-            if config.eval_at_start:
-                recorder.evaluate_general(0, 0, act)
-            while agent.global_step < config.steps:
-                # 1. next weight by GPI priority (the GPI policy evaluates the corner weights)
-                agent.set_weight_support(support.get_weight_support())
-                use_gpi, agent.use_gpi = agent.use_gpi, True
-                w = support.next_weight(algo="gpi-ls", gpi_agent=agent, env=eval_env, rep_eval=rep)
-                agent.use_gpi = use_gpi
-                if w is None:  # no corner weight left: GPI-LS has converged
-                    print(f"GPI-LS ended at step {agent.global_step}: no corner weights left")
-                    break
-                weights = support.get_weight_support() + support.get_corner_weights(top_k=4) + [w]
-                # 2. train on w and the support set, split at evaluation points
-                end = min(config.steps, agent.global_step + int(loop["timesteps_per_iter"]))
-                while agent.global_step < end:
-                    stop = min([end] + [p for p in points if p > agent.global_step])
-                    agent.train_iteration(
-                        total_timesteps=stop - agent.global_step,
-                        weight=w,
-                        weight_support=weights,
-                        change_weight_every_episode=True,
-                        eval_env=None,
-                    )
-                    if agent.global_step in points:
-                        recorder.evaluate_general(agent.global_step, agent.num_episodes, act)
-                if agent.global_step >= config.steps:
-                    break  # step 3 would only serve a next iteration
-                # 3. add the support set's (discounted) values to the linear support
-                for weight in weights:
-                    value = policy_evaluation_mo(agent, eval_env, weight, rep=rep)[3]
-                    support.add_solution(value, weight)
-            if recorder.last_step() != agent.global_step:
+    run.start(
+        {
+            **library_info(GPILSContinuousAction),
+            "hyperparameters": {**ctor, "dyna": False},
+            "train": {**loop, "weight_selection_algo": "gpi-ls"},
+            "overrides": run.options,
+            "evaluation": (
+                "general policy: "
+                + ("GPI over the weight support" if gpi_eval else "pi(s, w)")
+                + " for eval_prefs x eval_episodes, undiscounted"
+            ),
+        }
+    )
+    env = run.closing(seeded_env(config.env_id, config.seed))
+    # GPI-LS' own evaluations
+    eval_env = run.closing(seeded_env(config.env_id, config.seed + 1))
+    agent = GPILSContinuousAction(env, **ctor, log=False, seed=config.seed, device="cpu")
+    recorder = run.make_recorder(agent.reward_dim, agent.gamma)
+    tick_on_update(agent, recorder)
+    act = gpi_policy(agent, gpi=gpi_eval)
+    support = LinearSupport(num_objectives=agent.reward_dim, epsilon=None)
+    rep = int(loop["num_eval_episodes_for_front"])
+    points = eval_points(config)
+    if config.eval_at_start:
+        recorder.evaluate_general(0, 0, act)
+    while agent.global_step < config.steps:
+        # 1. next weight by GPI priority (the GPI policy evaluates the corner weights)
+        agent.set_weight_support(support.get_weight_support())
+        use_gpi, agent.use_gpi = agent.use_gpi, True
+        w = support.next_weight(algo="gpi-ls", gpi_agent=agent, env=eval_env, rep_eval=rep)
+        agent.use_gpi = use_gpi
+        if w is None:  # no corner weight left: GPI-LS has converged
+            print(f"GPI-LS ended at step {agent.global_step}: no corner weights left")
+            break
+        weights = support.get_weight_support() + support.get_corner_weights(top_k=4) + [w]
+        # 2. train on w and the support set, split at evaluation points
+        end = min(config.steps, agent.global_step + int(loop["timesteps_per_iter"]))
+        while agent.global_step < end:
+            stop = min([end] + [p for p in points if p > agent.global_step])
+            agent.train_iteration(
+                total_timesteps=stop - agent.global_step,
+                weight=w,
+                weight_support=weights,
+                change_weight_every_episode=True,
+                eval_env=None,
+            )
+            if agent.global_step in points:
                 recorder.evaluate_general(agent.global_step, agent.num_episodes, act)
-        finally:
-            recorder.close()
-            env.close()
-            eval_env.close()
+        if agent.global_step >= config.steps:
+            break  # step 3 would only serve a next iteration
+        # 3. add the support set's (discounted) values to the linear support
+        for weight in weights:
+            value = policy_evaluation_mo(agent, eval_env, weight, rep=rep)[3]
+            support.add_solution(value, weight)
     actor, critics = count_params(agent.policy), count_params(*agent.q_nets)
-    return TrainResult(
-        config,
-        recorder.rows,
-        recorder.front,
+    return Trained(
+        agent.global_step,
+        lambda: recorder.evaluate_general(agent.global_step, agent.num_episodes, act),
         {"actor": actor, "critics": critics, "total": actor + critics},
-        folder.path if folder else None,
     )

@@ -25,20 +25,17 @@ from __future__ import annotations
 
 import functools
 import warnings
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from momba.baselines.evaluation import Recorder
 from momba.baselines.policies import population_policy
 from momba.baselines.session import (
+    BaselineRun,
+    Trained,
     count_params,
-    create_folder,
     library_info,
-    offline_session,
-    prepare_config,
     seeded_env,
     split_options,
 )
@@ -263,13 +260,11 @@ def _set_policy_eval_episodes(agent: Any, episodes: int) -> None:
     agent._PGMORL__eval_all_agents = eval_all_agents
 
 
-def train(config: Config, out: str | Path | None, *, progress: bool, options: dict[str, Any]):
+def train(run: BaselineRun) -> Trained:
     """Train and evaluate PGMORL; see :func:`momba.baselines.train_baseline`."""
     from morl_baselines.multi_policy.pgmorl.pgmorl import PGMORL
 
-    from momba.training.result import TrainResult
-
-    config = prepare_config(config)
+    config, options = run.config, run.options
     ctor, loop = settings(config, options)
     probe = seeded_env(config.env_id, config.seed)
     d = int(probe.unwrapped.reward_space.shape[0])
@@ -284,78 +279,70 @@ def train(config: Config, out: str | Path | None, *, progress: bool, options: di
             f"pgmorl option origin={loop['origin']!r} is invalid; allowed: {d} numbers"
         )
     iteration_steps = ctor["steps_per_iteration"] * ctor["num_envs"] * ctor["pop_size"]
-    record = {
-        **library_info(PGMORL),
-        "hyperparameters": ctor,
-        "train": {
-            "origin": origin.tolist(),
-            "ref_point": origin.tolist(),
-            "original_settings": loop["original_settings"],
-            "policy_eval_episodes": loop["policy_eval_episodes"],
-        },
-        "overrides": options,
-        "steps_per_iteration_all_policies": iteration_steps,
-        "evaluation": (
-            "current population: each policy's Gaussian mean on normalised observations, "
-            "eval_episodes episodes, undiscounted; EUM over eval_prefs preferences"
-        ),
-    }
-    folder = create_folder(config, out, record)
-    with offline_session(folder, config.seed):
-        with warnings.catch_warnings():  # gymnasium calls momba/Hopper-v3 "out of date"
-            warnings.filterwarnings("ignore", message=".*is out of date.*")
-            agent = PGMORL(env_id=config.env_id, origin=origin, **ctor, log=False, seed=config.seed)
-        if loop["policy_eval_episodes"] != TRAIN_DEFAULTS["policy_eval_episodes"]:
-            _set_policy_eval_episodes(agent, loop["policy_eval_episodes"])
-        wrappers = _normalisers(agent.env)
-        eval_env = _LiveNormalised(seeded_env(config.env_id, config.seed + 1), wrappers)
-        recorder = Recorder(config, folder, agent.reward_dim, agent.gamma, progress)
-        k = config.eval_episodes
+    run.start(
+        {
+            **library_info(PGMORL),
+            "hyperparameters": ctor,
+            "train": {
+                "origin": origin.tolist(),
+                "ref_point": origin.tolist(),
+                "original_settings": loop["original_settings"],
+                "policy_eval_episodes": loop["policy_eval_episodes"],
+            },
+            "overrides": options,
+            "steps_per_iteration_all_policies": iteration_steps,
+            "evaluation": (
+                "current population: each policy's Gaussian mean on normalised observations, "
+                "eval_episodes episodes, undiscounted; EUM over eval_prefs preferences"
+            ),
+        }
+    )
+    with warnings.catch_warnings():  # gymnasium calls momba/Hopper-v3 "out of date"
+        warnings.filterwarnings("ignore", message=".*is out of date.*")
+        agent = PGMORL(env_id=config.env_id, origin=origin, **ctor, log=False, seed=config.seed)
+    if loop["policy_eval_episodes"] != TRAIN_DEFAULTS["policy_eval_episodes"]:
+        _set_policy_eval_episodes(agent, loop["policy_eval_episodes"])
+    run.closing(agent.env)
+    wrappers = _normalisers(agent.env)
+    eval_env = run.closing(_LiveNormalised(seeded_env(config.env_id, config.seed + 1), wrappers))
+    recorder = run.make_recorder(agent.reward_dim, agent.gamma)
+    k = config.eval_episodes
 
-        def evaluate() -> None:
-            policies = list(agent.agents)
-            stats = pooled_stats(wrappers)
-            act = population_policy(
-                [p.networks for p in policies], k, lambda obs: normalise(obs, stats)
-            )
-            weights = np.stack([p.weights.detach().cpu().numpy() for p in policies])
-            recorder.evaluate_population(agent.global_step, _episodes(agent.env), act, weights)
+    def evaluate() -> None:
+        policies = list(agent.agents)
+        stats = pooled_stats(wrappers)
+        act = population_policy(
+            [p.networks for p in policies], k, lambda obs: normalise(obs, stats)
+        )
+        weights = np.stack([p.weights.detach().cpu().numpy() for p in policies])
+        recorder.evaluate_population(agent.global_step, _episodes(agent.env), act, weights)
 
-        train_all = agent._PGMORL__train_all_agents  # the library's per-iteration step
-        next_eval = [config.eval_every]
+    train_all = agent._PGMORL__train_all_agents  # the library's per-iteration step
+    next_eval = [config.eval_every]
 
-        def train_all_hooked(*args: Any, **kwargs: Any) -> None:
-            train_all(*args, **kwargs)
-            recorder.tick(agent.global_step)
-            if agent.global_step >= next_eval[0] or agent.global_step >= config.steps:
-                evaluate()
-                next_eval[0] = (agent.global_step // config.eval_every + 1) * config.eval_every
-            if agent.global_step >= config.steps:
-                raise _StopTrainingError
+    def train_all_hooked(*args: Any, **kwargs: Any) -> None:
+        train_all(*args, **kwargs)
+        recorder.tick(agent.global_step)
+        if agent.global_step >= next_eval[0] or agent.global_step >= config.steps:
+            evaluate()
+            next_eval[0] = (agent.global_step // config.eval_every + 1) * config.eval_every
+        if agent.global_step >= config.steps:
+            raise _StopTrainingError
 
-        agent._PGMORL__train_all_agents = train_all_hooked
-        try:
-            if config.eval_at_start:
-                evaluate()
-            try:
-                agent.train(total_timesteps=config.steps, eval_env=eval_env, ref_point=origin)
-            except _StopTrainingError:
-                pass
-            if recorder.last_step() != agent.global_step:
-                evaluate()
-        finally:
-            recorder.close()
-            agent.env.close()
-            eval_env.close()
+    agent._PGMORL__train_all_agents = train_all_hooked
+    if config.eval_at_start:
+        evaluate()
+    try:
+        agent.train(total_timesteps=config.steps, eval_env=eval_env, ref_point=origin)
+    except _StopTrainingError:
+        pass
     per_policy = count_params(agent.agents[0].networks)
-    return TrainResult(
-        config,
-        recorder.rows,
-        recorder.front,
+    return Trained(
+        agent.global_step,
+        evaluate,
         {
             "per_policy": per_policy,
             "policies": len(agent.agents),
             "total": per_policy * len(agent.agents),
         },
-        folder.path if folder else None,
     )

@@ -1,4 +1,11 @@
-"""What every baseline run shares: options, seeding, offline mode, the run folder.
+"""What every baseline run shares: the template, options, seeding, offline mode, the run folder.
+
+A baseline's module holds its algorithm only, ``train(run: BaselineRun) -> Trained``; the
+template (:func:`momba.baselines.train_baseline`) hands it a :class:`BaselineRun`, which
+prepares the config, creates the run folder and opens the session (:meth:`BaselineRun.start`),
+builds the recorder (:meth:`BaselineRun.make_recorder`) and closes what the run opened; then
+the template evaluates the final policy if the last evaluation is older than the
+:class:`Trained` step and builds the :class:`momba.training.result.TrainResult`.
 
 A baseline runs inside :func:`offline_session`: W&B is disabled (``WANDB_MODE=disabled``, and
 every morl-baselines class gets ``log=False``), morl-baselines' ``print`` output goes to
@@ -13,14 +20,19 @@ import dataclasses
 import os
 import random
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from momba.config import Config
 from momba.training.run_folder import BASELINE_LOG_NAME, RunFolder
+
+if TYPE_CHECKING:
+    from momba.baselines.evaluation import Recorder
+
+_T = TypeVar("_T")
 
 #: Name of the file in the run folder that receives morl-baselines' printed output.
 LOG_NAME = BASELINE_LOG_NAME
@@ -104,11 +116,17 @@ def library_info(cls: type) -> dict[str, Any]:
 
 
 def seed_everything(seed: int) -> None:
-    """Seed Python's ``random``, NumPy's global generator and torch's CPU generator."""
-    import torch
+    """Seed Python's ``random``, NumPy's global generator and torch's CPU generator.
 
+    torch is seeded where it is installed (every baseline of ``momba[baselines]`` requires
+    it; a baseline built on NumPy alone runs without it).
+    """
     random.seed(seed)
     np.random.seed(seed % 2**32)
+    try:
+        import torch
+    except ImportError:
+        return
     torch.manual_seed(seed)
 
 
@@ -166,3 +184,114 @@ def tick_on_update(agent: Any, recorder: Any, every: int = 100) -> None:
         return result
 
     agent.update = update
+
+
+@dataclasses.dataclass(frozen=True)
+class Trained:
+    """What a baseline's ``train(run)`` hands back to the template.
+
+    Attributes:
+        step: environment steps trained.
+        evaluate: evaluates (and records, through ``run.recorder``) the current policy at
+            ``step``; the template calls it when the last evaluation is older than ``step``.
+        num_params: trainable parameters of the baseline's networks, by part (e.g.
+            ``{"actor": ..., "critics": ..., "total": ...}``).
+    """
+
+    step: int
+    evaluate: Callable[[], Any]
+    num_params: dict[str, int]
+
+
+class BaselineRun:
+    """The shared part of one baseline run, handed to the baseline's ``train(run)``.
+
+    Use it as a context manager (the template does): leaving it closes, last opened first,
+    everything the run opened (its envs via :meth:`closing`, the recorder, the session).
+
+    Args:
+        config: the run's config (validated; a label left at ``"momba"`` becomes the algo's
+            name, see :func:`prepare_config`).
+        out: a new run folder (checked by the caller), or ``None`` for an in-memory run.
+        progress: show the recorder's progress bar.
+        options: the user's hyperparameter overrides (see :meth:`settings`).
+
+    Attributes:
+        config: the prepared config.
+        options: the user's overrides.
+        folder: the run folder once :meth:`start` made it (``None`` before, and in memory).
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        out: str | Path | None,
+        progress: bool,
+        options: dict[str, Any],
+    ):
+        self.config = prepare_config(config)
+        self.options = dict(options)
+        self.progress = progress
+        self.folder: RunFolder | None = None
+        self._out = out
+        self._recorder: Recorder | None = None
+        self._stack = contextlib.ExitStack()
+
+    def __enter__(self) -> BaselineRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stack.close()
+
+    def settings(
+        self, constructor: dict[str, Any], train: dict[str, Any]
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The published defaults with the user's options applied (:func:`split_options`)."""
+        return split_options(self.config.algo, self.options, constructor, train)
+
+    def start(self, record: dict[str, Any]) -> None:
+        """Create the run folder and enter the offline, seeded session (:func:`offline_session`).
+
+        Args:
+            record: the library, versions and hyperparameters the run uses (JSON-able),
+                stored under ``"baseline"`` in ``config.json``.
+        """
+        self.folder = create_folder(self.config, self._out, record)
+        self._stack.enter_context(offline_session(self.folder, self.config.seed))
+
+    def closing(self, thing: _T) -> _T:
+        """Return ``thing`` (an env or anything with ``close()``), closed when the run ends."""
+        self._stack.callback(thing.close)  # type: ignore[attr-defined]
+        return thing
+
+    def make_recorder(
+        self, reward_dim: int, gamma: float, cls: type[Recorder] | None = None, **kwargs: Any
+    ) -> Recorder:
+        """Build the run's recorder (closed when the run ends); see :attr:`recorder`.
+
+        Args:
+            reward_dim: number of objectives ``d``.
+            gamma: the baseline's discount, for the stored ``discounted_returns``.
+            cls: a :class:`momba.baselines.evaluation.Recorder` subclass (default: that class).
+            kwargs: further arguments of ``cls``.
+        """
+        from momba.baselines.evaluation import Recorder
+
+        self._recorder = (cls or Recorder)(
+            self.config, self.folder, reward_dim, gamma, self.progress, **kwargs
+        )
+        self._stack.callback(self._recorder.close)
+        return self._recorder
+
+    @property
+    def recorder(self) -> Recorder:
+        """The recorder of :meth:`make_recorder`.
+
+        Raises:
+            RuntimeError: before :meth:`make_recorder`.
+        """
+        if self._recorder is None:
+            raise RuntimeError(
+                f"{self.config.algo}'s train(run) made no recorder; call run.make_recorder(...)"
+            )
+        return self._recorder

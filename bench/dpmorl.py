@@ -58,12 +58,11 @@ def main() -> None:
     rounds = math.ceil(args.steps / per_round)
     trained = rounds * per_round
     # evaluations: step 0, the first round end at or after each multiple of eval_every, the end
-    evals, next_eval = 1, args.eval_every
+    evals, last = 1, 0
     for r in range(1, rounds + 1):
         total = r * per_round
-        if total >= next_eval or r == rounds:
-            evals += 1
-            next_eval = (total // args.eval_every + 1) * args.eval_every
+        if recorder.evaluator.due(total, last):  # the schedule train() uses (the end included)
+            evals, last = evals + 1, total
     total_s = build_s + trained / sps + evals * eval_s
     print(f"env {args.env}, torch threads {torch.get_num_threads()}")
     print(f"utility generation + 10 PPO models: {build_s:.1f} s")

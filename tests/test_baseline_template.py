@@ -15,7 +15,6 @@ import pytest
 
 from momba.algorithms import ALGORITHMS, Algorithm
 from momba.baselines import train_baseline
-from momba.baselines.evaluation import eval_points
 from momba.baselines.session import BaselineRun, Trained
 from momba.config import Config
 from momba.training.run_folder import RunFolder
@@ -54,7 +53,7 @@ def train(run: BaselineRun) -> Trained:
 
     if config.eval_at_start:
         evaluate()
-    for point in eval_points(config):
+    for point in recorder.evaluator.points():
         step[0] = point
         if point < config.steps:  # the last one is the template's final evaluation
             evaluate()

@@ -324,20 +324,17 @@ def test_bar_says_evaluating_and_which_seed():
 @pytest.mark.parametrize("progress", [True, False])
 def test_baseline_bar_says_evaluating(tiny, progress):
     from momba.baselines.evaluation import Recorder
-    from momba.evaluation import FrontEvaluation
 
-    recorder = Recorder(tiny(algo="gpi-ls"), None, 2, 0.99, progress)
-    seen = []
-    returns = np.array([[1.0, 2.0], [2.0, 1.0]])
+    recorder = Recorder(tiny(algo="gpi-ls", eval_prefs=2), None, 2, 0.99, progress)
+    seen = set()
 
-    def run():
-        seen.append(recorder.bar.desc)
-        prefs = equally_spaced_preferences(2, 2)
-        return FrontEvaluation(prefs, returns, returns[:, None, :], np.ones((2, 1), int))
+    def act(obs, prefs):  # the bar's description while the episodes run
+        seen.add(recorder.bar.desc)
+        return np.zeros((len(obs), 3))
 
-    row = recorder._record(0, None, run, None)
+    row = recorder.evaluate_general(0, None, act)
     recorder.close()
-    assert seen == ["gpi-ls momba/Hopper-v4 evaluating"] and row["hv"] == 3.0
+    assert seen == {"gpi-ls momba/Hopper-v4 evaluating"} and row["step"] == 0
     assert recorder.bar.desc == "gpi-ls momba/Hopper-v4"
 
 

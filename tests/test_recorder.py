@@ -81,3 +81,50 @@ def test_in_memory_recorder_writes_nothing(tmp_path):
     recorder = EvaluationRecorder(None, Clock(), env_id="momba/Hopper-v4", label="x")
     row = recorder.record(0, front, episodes=0)
     assert row["sps"] == 0.0 and recorder.rows == [row] and recorder.front.returns.shape == (2, 2)
+
+
+def test_evaluator_schedule_is_every_eval_every_steps_and_the_end():
+    from momba.config import Config
+    from momba.training.recorder import Evaluator
+
+    evaluator = Evaluator(Config(steps=25, eval_every=10), 2, None)
+    assert evaluator.points() == [10, 20, 25]
+    steps = np.arange(1, 26)
+    assert steps[evaluator.due(steps)].tolist() == [10, 20, 25]  # one step at a time
+    # a trainer that moves in pieces (PGMORL iterations, DPMORL rounds): the first piece end
+    # at or after each multiple of eval_every, and the end; `last` is the last evaluated step
+    last, evaluated = 0, []
+    for end in (4, 12, 19, 20, 24, 31):
+        if evaluator.due(end, last):
+            evaluated.append(end)
+            last = end
+    assert evaluated == [12, 20, 31]
+
+
+def test_evaluator_records_a_general_policy_and_a_population():
+    from momba.config import Config
+    from momba.training.recorder import Evaluator
+
+    config = Config(env_id="momba/Hopper-v4", eval_prefs=2, eval_episodes=1)
+    evaluator = Evaluator(config, 2, 0.99)
+    evaluator.recorders = [EvaluationRecorder(None, Clock(), env_id=config.env_id, label="x")]
+
+    def still(obs, prefs):  # no torque: the returns differ only by the preferences' seeds
+        return np.zeros((len(obs), 3))
+
+    try:
+        row = evaluator.evaluate(0, 7, still, seed=3, episodes=2)
+        front = evaluator.recorders[0].front
+        assert row["step"] == 7 and row["episodes"] == 2
+        np.testing.assert_array_equal(front.preferences, equally_spaced_preferences(2, 2))
+        again = evaluator.front(still, seed=3)  # same seed, same env (kept): same returns
+        np.testing.assert_array_equal(again.returns, front.returns)
+        assert evaluator.env(2) is evaluator.env(2)
+        weights = np.array([[0.25, 0.75], [0.5, 0.5], [1.0, 0.0]])
+        row = evaluator.evaluate(0, 9, still, seed=3, episodes=None, population=weights)
+        front = evaluator.recorders[0].front
+        np.testing.assert_array_equal(front.preferences, weights)  # row i is policy i
+        assert row["eum"] == front_metrics(front.returns, evaluator.preferences)["eum"]
+        assert [r["step"] for r in evaluator.recorders[0].rows] == [7, 9]
+    finally:
+        evaluator.close()

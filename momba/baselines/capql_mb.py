@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from momba.baselines.evaluation import eval_points
 from momba.baselines.policies import capql_policy
 from momba.baselines.session import (
     BaselineRun,
@@ -68,7 +67,7 @@ def train(run: BaselineRun) -> Trained:
     ref_point = np.zeros(agent.reward_dim)  # used by CAPQL.train only when logging to W&B
     if config.eval_at_start:
         recorder.evaluate_general(0, 0, act)
-    for point in eval_points(config):
+    for point in recorder.evaluator.points():
         agent.train(
             total_timesteps=point - agent.global_step,
             eval_env=None,

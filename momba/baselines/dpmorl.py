@@ -49,7 +49,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from momba.baselines.evaluation import Recorder
 from momba.baselines.session import (
     BaselineRun,
     Trained,
@@ -248,18 +247,6 @@ class _AugmentedBatch:
         obs, rewards, *rest = self._batch.step(actions, mask)
         self._returns += rewards  # finished rows get 0
         return (self._obs(obs), rewards, *rest)
-
-
-class _Recorder(Recorder):
-    """momba's baseline recorder; with state augmentation its eval envs append ``z(G_t)``."""
-
-    def __init__(self, *args: Any, normaliser: ReturnNormaliser | None, **kwargs: Any):
-        super().__init__(*args, **kwargs)
-        self._normaliser = normaliser
-
-    def _batch(self, size: int):
-        batch = super()._batch(size)
-        return batch if self._normaliser is None else _AugmentedBatch(batch, self._normaliser)
 
 
 def population_policy(models: list[Any], episodes: int):
@@ -503,7 +490,7 @@ def train(run: BaselineRun) -> Trained:
     d = int(probe.unwrapped.reward_space.shape[0])
     probe.close()
     # created first, so that wall_s counts the utility generation as training time
-    recorder = run.make_recorder(d, ppo["gamma"], _Recorder, normaliser=None)
+    recorder = run.make_recorder(d, ppo["gamma"])
     t0 = time.perf_counter()
     dpmorl = run.closing(DPMORLRun(config, ppo, loop))
     generation_s = time.perf_counter() - t0
@@ -511,8 +498,8 @@ def train(run: BaselineRun) -> Trained:
         info = {"seed": config.seed, "seconds": round(generation_s, 3), **loop}
         save_utilities(folder.path, dpmorl.utilities, info)
     print(f"dpmorl: {len(dpmorl.utilities)} utility functions in {generation_s:.1f} s")
-    if loop["augment_state"]:
-        recorder._normaliser = dpmorl.normaliser
+    if loop["augment_state"]:  # the evaluation envs append z(G_t) too (statistics frozen)
+        recorder.evaluator.wrap_env = partial(_AugmentedBatch, normaliser=dpmorl.normaliser)
     k = config.eval_episodes
     act = population_policy(dpmorl.models, k)
     labels = dpmorl.labels()
@@ -525,16 +512,13 @@ def train(run: BaselineRun) -> Trained:
 
     if config.eval_at_start:
         evaluate()
-    next_eval = config.eval_every
     while dpmorl.num_timesteps < config.steps:
         for i in range(len(dpmorl.models)):
             info = dpmorl.train_policy(i)
             recorder.tick(dpmorl.num_timesteps)
             print(f"step {dpmorl.num_timesteps}: {json.dumps(info)}")
-        total = dpmorl.num_timesteps
-        if total >= next_eval or total >= config.steps:
+        if recorder.evaluator.due(dpmorl.num_timesteps, last=recorder.last_step() or 0):
             evaluate()
-            next_eval = (total // config.eval_every + 1) * config.eval_every
     per_policy = count_params(dpmorl.models[0].policy)
     return Trained(
         dpmorl.num_timesteps,

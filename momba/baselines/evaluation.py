@@ -26,16 +26,18 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from momba.config import Config
-from momba.evaluation import FrontEvaluation, Policy, evaluate_front
-from momba.evaluation.preferences import equally_spaced_preferences
-from momba.training.recorder import Clock, EvaluationRecorder
+from momba.evaluation import FrontEvaluation, Policy
+from momba.training.recorder import Clock, EvaluationRecorder, Evaluator
 from momba.training.run_folder import RunFolder
 
 
 class Recorder:
     """Evaluates a baseline at its evaluation points and keeps/writes the results.
 
-    The rows and files come from momba's :class:`momba.training.recorder.EvaluationRecorder`,
+    The environments, preferences, schedule (``recorder.evaluator.due``, ``.points``) and
+    recording are momba's :class:`momba.training.recorder.Evaluator` (:attr:`evaluator`), the
+    one the trainer uses; this adds the progress bar. The rows and files come from
+    :class:`momba.training.recorder.EvaluationRecorder`,
     on a :class:`momba.training.recorder.Clock` started when this recorder is made and stopped
     while the run folder is written: ``sps`` is environment steps per second of training since
     the previous evaluation (the baseline's own internal evaluations, e.g. GPI-LS' corner
@@ -61,13 +63,13 @@ class Recorder:
     ):
         self.config = config
         self.folder = folder
-        self.gamma = float(gamma)
-        self.eval_prefs = equally_spaced_preferences(reward_dim, config.eval_prefs)
-        self._batches: dict[int, Any] = {}
         self.clock = Clock(count_writing=False)
-        self.recorder = EvaluationRecorder(
-            folder, self.clock, env_id=config.env_id, label=f"{config.algo} {config.env_id}"
-        )
+        self.evaluator = Evaluator(config, reward_dim, gamma)
+        self.evaluator.recorders = [
+            EvaluationRecorder(
+                folder, self.clock, env_id=config.env_id, label=f"{config.algo} {config.env_id}"
+            )
+        ]
         self.bar = tqdm(
             total=config.steps,
             disable=not progress,
@@ -75,6 +77,11 @@ class Recorder:
             desc=f"{config.algo} {config.env_id}",
             dynamic_ncols=True,
         )
+
+    @property
+    def recorder(self) -> EvaluationRecorder:
+        """The run's :class:`momba.training.recorder.EvaluationRecorder`."""
+        return self.evaluator.recorders[0]
 
     @property
     def rows(self) -> list[dict[str, Any]]:
@@ -102,13 +109,6 @@ class Recorder:
         return self.recorder.last_step()
 
     # --------------------------------------------------------------- evaluation
-    def _batch(self, size: int):
-        from momba.envs import make_batched_env
-
-        if size not in self._batches:
-            self._batches[size] = make_batched_env(self.config.env_id, size)
-        return self._batches[size]
-
     def evaluate_general(self, step: int, episodes: int | None, act: Policy) -> dict[str, Any]:
         """Evaluate a preference-conditioned policy with SPEC §4's protocol and record it.
 
@@ -120,19 +120,9 @@ class Recorder:
         Returns:
             The metrics row.
         """
-        c = self.config
-        return self._record(
+        return self._shown(
             step,
-            episodes,
-            lambda: evaluate_front(
-                self._batch(len(self.eval_prefs) * c.eval_episodes),
-                act,
-                self.eval_prefs,
-                episodes=c.eval_episodes,
-                seed=c.seed,
-                gamma=self.gamma,
-            ),
-            eum_preferences=None,
+            lambda: self.evaluator.evaluate(0, step, act, seed=self.config.seed, episodes=episodes),
         )
 
     def evaluate_population(
@@ -149,40 +139,23 @@ class Recorder:
         Returns:
             The metrics row.
         """
-        c = self.config
         w = np.asarray(weights, dtype=np.float64)
         w = w / w.sum(axis=1, keepdims=True)
-        return self._record(
+        return self._shown(
             step,
-            episodes,
-            lambda: evaluate_front(
-                self._batch(len(w) * c.eval_episodes),
-                act,
-                w,
-                episodes=c.eval_episodes,
-                seed=c.seed,
-                gamma=self.gamma,
+            lambda: self.evaluator.evaluate(
+                0, step, act, seed=self.config.seed, episodes=episodes, population=w
             ),
-            eum_preferences=self.eval_prefs,
         )
 
-    def _record(
-        self,
-        step: int,
-        episodes: int | None,
-        run: Callable[[], FrontEvaluation],
-        eum_preferences: np.ndarray | None,
-    ) -> dict[str, Any]:
+    def _shown(self, step: int, evaluate: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+        """Run ``evaluate`` with the bar saying ``evaluating``; then show its HV and EUM."""
         desc = f"{self.config.algo} {self.config.env_id}"  # as the bar was made
-
-        def shown() -> FrontEvaluation:
-            self.bar.set_description_str(f"{desc} evaluating")  # the bar's status meanwhile
-            try:
-                return run()
-            finally:
-                self.bar.set_description_str(desc, refresh=False)
-
-        row = self.recorder.record(step, shown, episodes=episodes, eum_preferences=eum_preferences)
+        self.bar.set_description_str(f"{desc} evaluating")  # the bar's status meanwhile
+        try:
+            row = evaluate()
+        finally:
+            self.bar.set_description_str(desc, refresh=False)
         self.tick(step)
         self.bar.set_postfix(hv=f"{row['hv']:.4g}", eum=f"{row['eum']:.4g}")
         return row
@@ -190,15 +163,4 @@ class Recorder:
     def close(self) -> None:
         """Close the progress bar and the evaluation environments."""
         self.bar.close()
-        for batch in self._batches.values():
-            batch.close()
-        self._batches.clear()
-
-
-def eval_points(config: Config) -> list[int]:
-    """The steps at which a general-policy baseline is evaluated (after step 0).
-
-    Every ``eval_every`` steps and at ``steps`` (SPEC's loop does the same).
-    """
-    points = list(range(config.eval_every, config.steps, config.eval_every))
-    return [*points, config.steps]
+        self.evaluator.close()

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from momba.baselines.evaluation import eval_points
 from momba.baselines.policies import gpi_policy
 from momba.baselines.session import (
     BaselineRun,
@@ -100,7 +99,7 @@ def train(run: BaselineRun) -> Trained:
     act = gpi_policy(agent, gpi=gpi_eval)
     support = LinearSupport(num_objectives=agent.reward_dim, epsilon=None)
     rep = int(loop["num_eval_episodes_for_front"])
-    points = eval_points(config)
+    points = recorder.evaluator.points()
     if config.eval_at_start:
         recorder.evaluate_general(0, 0, act)
     while agent.global_step < config.steps:

@@ -318,14 +318,12 @@ def train(run: BaselineRun) -> Trained:
         recorder.evaluate_population(agent.global_step, _episodes(agent.env), act, weights)
 
     train_all = agent._PGMORL__train_all_agents  # the library's per-iteration step
-    next_eval = [config.eval_every]
 
     def train_all_hooked(*args: Any, **kwargs: Any) -> None:
         train_all(*args, **kwargs)
         recorder.tick(agent.global_step)
-        if agent.global_step >= next_eval[0] or agent.global_step >= config.steps:
+        if recorder.evaluator.due(agent.global_step, last=recorder.last_step() or 0):
             evaluate()
-            next_eval[0] = (agent.global_step // config.eval_every + 1) * config.eval_every
         if agent.global_step >= config.steps:
             raise _StopTrainingError
 

@@ -264,22 +264,19 @@ class BaselineRun:
         self._stack.callback(thing.close)  # type: ignore[attr-defined]
         return thing
 
-    def make_recorder(
-        self, reward_dim: int, gamma: float, cls: type[Recorder] | None = None, **kwargs: Any
-    ) -> Recorder:
+    def make_recorder(self, reward_dim: int, gamma: float) -> Recorder:
         """Build the run's recorder (closed when the run ends); see :attr:`recorder`.
+
+        Its clock starts now: build it once the baseline's networks are built (or before
+        a set-up that counts as training, e.g. DPMORL's utility generation).
 
         Args:
             reward_dim: number of objectives ``d``.
             gamma: the baseline's discount, for the stored ``discounted_returns``.
-            cls: a :class:`momba.baselines.evaluation.Recorder` subclass (default: that class).
-            kwargs: further arguments of ``cls``.
         """
         from momba.baselines.evaluation import Recorder
 
-        self._recorder = (cls or Recorder)(
-            self.config, self.folder, reward_dim, gamma, self.progress, **kwargs
-        )
+        self._recorder = Recorder(self.config, self.folder, reward_dim, gamma, self.progress)
         self._stack.callback(self._recorder.close)
         return self._recorder
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -32,8 +31,8 @@ from momba.agent import Agent, ReplayBuffer, compiled, compiled_seeds, seed_slic
 from momba.algorithms import algorithm
 from momba.config import Config, from_dict
 from momba.envs import make_batched_env, make_env, num_objectives
-from momba.evaluation import FrontEvaluation, evaluate_front
-from momba.evaluation.preferences import check_num_preferences, equally_spaced_preferences
+from momba.evaluation import FrontEvaluation
+from momba.evaluation.preferences import check_num_preferences
 from momba.training.checkpoint import (
     SEGMENT_ROWS,
     FaultHook,
@@ -56,7 +55,7 @@ from momba.training.hooks import (
     SigtermAsInterrupt,
     Tick,
 )
-from momba.training.recorder import Clock, EvaluationRecorder
+from momba.training.recorder import Clock, EvaluationRecorder, Evaluator
 from momba.training.result import TrainResult, finished_result
 from momba.training.run_folder import RunFolder, config_difference, lock_all, seed_folders
 from momba.training.shapes import env_dims
@@ -207,12 +206,10 @@ class Trainer:
             self.seeds.append(_Seed(config, folder, buffer, rng))
         self.template = states[0]
         self.state = stack_states(states)
-        self.eval_prefs = equally_spaced_preferences(self.agent.reward_dim, c.eval_prefs)
-        self.eval_env = None
+        self.evaluator = Evaluator(c, self.agent.reward_dim, c.agent.gamma)
         self.wall_s = 0.0  # wall-clock seconds of all sessions of this (joint) run
         self.train_s = 0.0  # the training seconds of wall_s (evaluations excluded)
         self.clock = Clock()  # this session's (run() starts it anew)
-        self.recorders: list[EvaluationRecorder] = []
         guard = DivergenceGuard()
         self.hooks: list[Hook] = [
             SigtermAsInterrupt(),
@@ -317,24 +314,19 @@ class Trainer:
 
         The hooks hear of it before (``on_evaluation_start``) and after (``on_evaluation``).
         """
-        s, c = self.seeds[i], self.config
+        s = self.seeds[i]
         jax.block_until_ready(self.state)  # pending updates are training time, not evaluation
         self._call("on_evaluation_start", i)
-        if self.eval_env is None:
-            self.eval_env = make_batched_env(c.env_id, c.eval_prefs * c.eval_episodes)
         state = seed_slice(self.state, i)
-        front = functools.partial(
-            evaluate_front,
-            self.eval_env,
+        row = self.evaluator.evaluate(
+            i,
+            s.step,
             lambda obs, prefs: np.asarray(self.act(state, obs, prefs)),
-            self.eval_prefs,
-            episodes=c.eval_episodes,
             seed=s.config.seed,
-            gamma=c.agent.gamma,
+            episodes=s.episodes,
+            train=s.last_train,
         )
-        recorder = self.recorders[i]
-        row = recorder.record(s.step, front, episodes=s.episodes, train=s.last_train)
-        s.front = recorder.front
+        s.front = self.evaluator.recorders[i].front
         self._call("on_evaluation", i, row)
         return row
 
@@ -406,7 +398,7 @@ class Trainer:
         for i in np.flatnonzero(tick.active):
             s = self.seeds[i]
             s.step, s.obs, s.episode_over = int(steps[i]), tick.next_obs[i], bool(tick.done[i])
-        tick.evaluate = tick.active & ((steps % c.eval_every == 0) | (steps == c.steps))
+        tick.evaluate = tick.active & self.evaluator.due(steps)
         tick.read = learn & (tick.evaluate | (steps % DIAGNOSTICS_EVERY == 0))
 
     def run(self) -> list[TrainResult]:
@@ -417,7 +409,7 @@ class Trainer:
         """
         c, n = self.config, self.num_seeds
         self.clock = Clock(self.wall_s, self.train_s)  # after any restore: the clock goes on
-        self.recorders = [
+        self.evaluator.recorders = [
             EvaluationRecorder(
                 s.folder,
                 self.clock,
@@ -448,9 +440,7 @@ class Trainer:
                 self._call("on_end")
         finally:
             self.wall_s, self.train_s = self._wall(), self.clock.train_s()
-            if self.eval_env is not None:
-                self.eval_env.close()
-                self.eval_env = None
+            self.evaluator.close()
         num_params = self.agent.num_params(self.template)
         return [
             TrainResult(s.config, s.rows, s.front, num_params, s.folder.path if s.folder else None)

@@ -1,7 +1,13 @@
-"""Recording an evaluation: one metrics row, the raw front, ``metrics.csv`` and ``front.png``.
+"""Evaluating and recording: the one :class:`Evaluator`, its rows, files and clock.
 
-Momba's training loop and every baseline record their evaluations with
-:class:`EvaluationRecorder`, so a run folder holds the same files whoever trained it. The
+:class:`Evaluator` is the one owner of a run's evaluations (SPEC §4): the evaluation
+environments, the ``eval_prefs`` equally spaced preferences, the schedule (:meth:`Evaluator.due`:
+every ``eval_every`` steps and at ``steps``) and the recording. Momba's trainer, ``momba
+evaluate``'s re-evaluation (:mod:`momba.training.reevaluate`) and every baseline
+(:class:`momba.baselines.evaluation.Recorder`) evaluate through it.
+
+It records with :class:`EvaluationRecorder` (one metrics row, the raw front, ``metrics.csv``
+and ``front.png``), so a run folder holds the same files whoever trained it. The
 timing columns come from a :class:`Clock`, which says what the seconds mean:
 
 * ``wall_s``: seconds since the run started, evaluations included, summed over the sessions
@@ -32,7 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from momba.evaluation import FrontEvaluation, front_metrics
+from momba.config import Config
+from momba.evaluation import FrontEvaluation, Policy, evaluate_front, front_metrics
+from momba.evaluation.preferences import equally_spaced_preferences
 from momba.training.run_folder import RunFolder
 
 
@@ -201,3 +209,136 @@ class EvaluationRecorder:
             ),
             names=objective_names(self.env_id, front.returns.shape[1]),
         )
+
+
+class Evaluator:
+    """One run's evaluations: the environments, the preferences, the schedule, the recording.
+
+    Each evaluation runs the deterministic policy for every preference x ``eval_episodes``
+    episodes, episode ``j`` of preference ``i`` seeded ``seed + i*k + j``
+    (:func:`momba.evaluation.evaluate_front`), on a batched env built on first use and kept
+    (one per batch size) until :meth:`close`.
+
+    Args:
+        config: the run: ``env_id``, ``eval_prefs``, ``eval_episodes``, ``eval_every`` and
+            ``steps`` are read.
+        reward_dim: ``d``, the number of objectives.
+        gamma: discount of the stored ``discounted_returns`` (``None``: not stored).
+
+    Attributes:
+        preferences: ``(eval_prefs, d)`` the equally spaced evaluation preferences.
+        recorders: one :class:`EvaluationRecorder` per seed (``evaluate(i, ...)`` records into
+            ``recorders[i]``); empty for an evaluation that is not recorded (:meth:`front`).
+        wrap_env: applied to each batched env before it is used, or ``None`` (e.g. DPMORL's
+            state augmentation appends the normalised return to the observation).
+    """
+
+    def __init__(self, config: Config, reward_dim: int, gamma: float | None):
+        self.config = config
+        self.gamma = None if gamma is None else float(gamma)
+        self.preferences = equally_spaced_preferences(reward_dim, config.eval_prefs)
+        self.recorders: list[EvaluationRecorder] = []
+        self.wrap_env: Callable[[Any], Any] | None = None
+        self._envs: dict[int, Any] = {}
+
+    # ----------------------------------------------------------------- schedule
+    def due(self, step: Any, last: Any = None) -> Any:
+        """Whether an evaluation is due at ``step``: every ``eval_every`` steps, and at the end.
+
+        Element-wise for an array of steps (SPEC §4's schedule).
+
+        Args:
+            step: environment steps trained (an int, or an ``(N,)`` array of them).
+            last: the step of the last check (for a trainer that moves in pieces, e.g. a
+                PGMORL iteration: the last evaluated step, 0 before the first); default
+                ``step - 1``, a trainer that steps one at a time. Due when a multiple of
+                ``eval_every`` lies in ``(last, step]`` or ``step >= steps``.
+        """
+        every = self.config.eval_every
+        last = step - 1 if last is None else last
+        return (step // every > last // every) | (step >= self.config.steps)
+
+    def points(self) -> list[int]:
+        """The steps after 0 at which :meth:`due` holds for a trainer stepping one at a time.
+
+        Every ``eval_every`` steps and at ``steps``, in order.
+        """
+        c = self.config
+        return [*range(c.eval_every, c.steps, c.eval_every), c.steps]
+
+    # --------------------------------------------------------------- evaluation
+    def env(self, size: int) -> Any:
+        """The batched evaluation env of ``size`` environments (built once, kept)."""
+        from momba.envs import make_batched_env
+
+        if size not in self._envs:
+            self._envs[size] = make_batched_env(self.config.env_id, size)
+        env = self._envs[size]
+        return env if self.wrap_env is None else self.wrap_env(env)
+
+    def front(
+        self,
+        act: Policy,
+        *,
+        seed: int,
+        preferences: np.ndarray | None = None,
+        progress: bool = False,
+    ) -> FrontEvaluation:
+        """Run ``act`` for every preference x ``eval_episodes`` episodes (not recorded).
+
+        Args:
+            act: the batched deterministic policy.
+            seed: base seed of the evaluation episodes.
+            preferences: ``(n, d)`` preferences (default :attr:`preferences`).
+            progress: show a tqdm bar over environment steps.
+        """
+        prefs = self.preferences if preferences is None else preferences
+        k = self.config.eval_episodes
+        return evaluate_front(
+            self.env(len(prefs) * k),
+            act,
+            prefs,
+            episodes=k,
+            seed=seed,
+            gamma=self.gamma,
+            progress=progress,
+        )
+
+    def evaluate(
+        self,
+        i: int,
+        step: int,
+        act: Policy,
+        *,
+        seed: int,
+        episodes: int | None,
+        train: dict[str, float] | None = None,
+        population: np.ndarray | None = None,
+    ) -> dict[str, Any]:
+        """Evaluate ``act`` and record it into :attr:`recorders` ``[i]``; return the row.
+
+        Args:
+            i: the seed (index into :attr:`recorders`).
+            step: environment steps trained so far.
+            act: the batched deterministic policy.
+            seed: base seed of the evaluation episodes.
+            episodes: training episodes so far (``None`` if not counted).
+            train: the last update's metrics (the row's training columns), if any.
+            population: ``(n, d)`` weights of ``n`` policies evaluated instead of the
+                preferences (row ``i`` of the front is policy ``i``); EUM then uses
+                :attr:`preferences` over those points.
+        """
+        eum = None if population is None else self.preferences
+        return self.recorders[i].record(
+            step,
+            lambda: self.front(act, seed=seed, preferences=population),
+            episodes=episodes,
+            train=train,
+            eum_preferences=eum,
+        )
+
+    def close(self) -> None:
+        """Close the evaluation envs (a later evaluation builds them again)."""
+        for env in self._envs.values():
+            env.close()
+        self._envs.clear()

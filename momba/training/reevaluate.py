@@ -42,25 +42,25 @@ def _evaluate(
     run_dir: str | Path, eval_prefs: int, eval_episodes: int, seed: int, progress: bool
 ) -> dict[str, Any]:
     """:func:`evaluate_checkpoint` once it holds the folder's writer lock."""
+    import dataclasses
+
     import numpy as np
 
     from momba.agent import compiled
-    from momba.evaluation import equally_spaced_preferences, evaluate_front
     from momba.training import loop
+    from momba.training.recorder import Evaluator
     from momba.training.run_folder import RunFolder
 
     config, agent, state, step = loop.load_agent(run_dir)
     act = compiled(agent)["act"]
-    prefs = equally_spaced_preferences(agent.reward_dim, eval_prefs)
-    front = evaluate_front(
-        config.env_id,
-        lambda o, w: np.asarray(act(state, o, w)),
-        prefs,
-        episodes=eval_episodes,
-        seed=seed,
-        gamma=config.agent.gamma,
-        progress=progress,
-    )
+    protocol = dataclasses.replace(config, eval_prefs=eval_prefs, eval_episodes=eval_episodes)
+    evaluator = Evaluator(protocol, agent.reward_dim, config.agent.gamma)
+    try:
+        front = evaluator.front(
+            lambda o, w: np.asarray(act(state, o, w)), seed=seed, progress=progress
+        )
+    finally:
+        evaluator.close()
     record = {"step": step, **front.metrics()}
     RunFolder(run_dir).write_evaluation(
         step, eval_prefs, eval_episodes, seed, front.to_arrays(), record

@@ -13,7 +13,7 @@ from momba.config import Config, preset
 from momba.evaluation.preferences import equally_spaced_preferences
 from momba.report import add_parser, figures, run, stats, tables, write_report
 from momba.report.collect import collect, read_run
-from momba.report.page import build_tables
+from momba.report.page import build_tables, per_step_markdown
 from momba.report.tables import analyse
 from momba.training.checkpoint import save_checkpoint
 from momba.training.run_folder import RunFolder
@@ -276,6 +276,17 @@ def test_report_values(report):
     runs = {r["path"]: r for r in _csv(out / "tables" / "runs.csv")}
     unfinished = runs[f"{ENV_B.replace('/', '_')}/momba-s2"]
     assert unfinished["finished"] == "False" and unfinished["used"] == "False"
+
+
+def test_per_step_section_is_the_reports(results, report):
+    analysis = analyse(collect(results), reps=REPS)
+    lines = per_step_markdown(analysis)
+    text = "\n".join(lines)
+    assert lines[0] == "## Scores at each evaluation step"
+    assert text in report.read_text()  # docs/results.md copies exactly this section
+    table = [line for line in text.splitlines() if line.startswith("| `momba` | 1000 |")]
+    assert len(table) == 2  # one row per task at the final step of the reference
+    assert "| 1.00 |" in table[0]  # the reference's ratio to itself
 
 
 def test_report_is_deterministic(results, report):

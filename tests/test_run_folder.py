@@ -10,7 +10,7 @@ import pytest
 
 from momba.config import from_dict, preset
 from momba.experiments.spec import Trial
-from momba.experiments.sweep import trial_state
+from momba.experiments.trials import trial_state
 from momba.report.collect import read_run
 from momba.training.loop import resume
 from momba.training.run_folder import (

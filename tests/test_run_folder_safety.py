@@ -115,7 +115,7 @@ def test_a_run_killed_before_its_first_scheduled_checkpoint_resumes(tiny, tmp_pa
     import warnings
 
     from momba.experiments.spec import Trial
-    from momba.experiments.sweep import trial_state
+    from momba.experiments.trials import trial_state
     from momba.policy import load_policy
     from momba.training.loop import Trainer
     from momba.training.run_folder import RunState
@@ -169,7 +169,7 @@ def test_a_stored_config_without_a_newer_field_is_the_same_run(trained_run, tmp_
 
     from momba.config import from_dict
     from momba.experiments.spec import Trial
-    from momba.experiments.sweep import trial_state
+    from momba.experiments.trials import trial_state
     from momba.training.checkpoint import load_checkpoint, save_checkpoint
     from momba.training.loop import Trainer
     from momba.training.run_folder import RunFolderError
@@ -288,7 +288,7 @@ def test_an_inf_optimiser_moment_is_never_saved(tiny, tmp_path):
 
 
 def test_a_chunk_in_which_one_seed_diverges(tiny, tmp_path, nan_reward_at):
-    from momba.experiments.sweep import run_task
+    from momba.experiments.trials import run_task
 
     config = tiny(env_id=NAN_ID, eval_at_start=False)
     configs = [dataclasses.replace(config, seed=k) for k in (7, 8)]

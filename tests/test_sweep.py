@@ -26,7 +26,8 @@ import yaml
 
 from momba.config import CRITIC_SIZE_GRID
 from momba.experiments import add_parser, expand, load_sweep, run_sweep
-from momba.experiments.sweep import lock_path, trial_locked, trial_state
+from momba.experiments.locks import lock_path, trial_locked
+from momba.experiments.trials import trial_state
 from momba.training.checkpoint import read_checkpoint_meta
 from momba.training.run_folder import TIMING_COLUMNS, RunFolder
 

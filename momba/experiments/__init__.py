@@ -22,7 +22,7 @@ _LAZY = {
     "TrialOutcome": "momba.experiments.sweep",
     "execute": "momba.experiments.sweep",
     "run_sweep": "momba.experiments.sweep",
-    "trial_state": "momba.experiments.sweep",
+    "trial_state": "momba.experiments.trials",
 }
 
 __all__ = sorted(_LAZY)

@@ -69,7 +69,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _describe(trial) -> str:
-    from momba.experiments.sweep import trial_state
+    from momba.experiments.trials import trial_state
 
     try:
         state = trial_state(trial)

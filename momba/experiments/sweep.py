@@ -1,4 +1,4 @@
-"""Running a sweep on Ray: one task per chunk of seeds, resumable, with a status file.
+"""Running a sweep on Ray (the driver): one task per chunk of seeds, resumable, with a status file.
 
 :func:`run_sweep` expands a sweep file (:mod:`momba.experiments.spec`) and runs
 every trial that is not finished yet in a Ray task (:func:`run_task`, up to
@@ -24,6 +24,9 @@ and is left as it is. A seed that diverges (a NaN or ±inf) is reported
 ``diverged`` and is not run again by later sweep runs; its chunk-mates finish.
 What happens to each folder is decided by the run folder itself
 (:func:`momba.training.runs.ensure_runs`), as for ``momba train --resume``.
+
+This module is the driver; a trial's state and a task's body are
+:mod:`momba.experiments.trials`, the locks :mod:`momba.experiments.locks`.
 """
 
 from __future__ import annotations
@@ -35,45 +38,27 @@ import datetime
 import json
 import logging
 import os
-import socket
-import threading
-import time
 import traceback
 import warnings
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
-from momba.config import Config
+from momba.experiments.locks import lock_path, root_lock
 from momba.experiments.spec import Sweep, Trial, load_sweep
+from momba.experiments.trials import (
+    final_metrics,
+    run_task,
+    task_id,
+    trial_state,
+)
 
 # momba.training (and so JAX) is imported inside the functions that need it: the
 # driver and ``momba sweep --dry-run`` stay light, only the trials load JAX.
 
 #: Name of the status file in the results root.
 STATUS_NAME = "sweep.json"
-#: Name of the lock file that keeps two drivers off one results root.
-LOCK_NAME = ".sweep.lock"
 #: Folder of the JAX compilation cache in the results root (one subfolder per host).
 CACHE_NAME = ".jax_cache"
-
-DiskState = Literal["new", "started", "finished", "diverged"]
-
-
-@dataclasses.dataclass(frozen=True)
-class TrialState:
-    """What a trial's folder holds.
-
-    Attributes:
-        state: ``new`` (no run yet), ``started`` (a run that has not reached its
-            steps), ``finished`` or ``diverged`` (stopped on a NaN or ±inf; not run again).
-        step: the step of the latest checkpoint (0 for a new run or none yet).
-        diverged: the divergence's one-line report (``diverged`` only).
-    """
-
-    state: DiskState
-    step: int = 0
-    diverged: str | None = None
 
 
 @dataclasses.dataclass
@@ -159,255 +144,6 @@ class SweepResult:
 # ---------------------------------------------------------------------------
 
 
-def trial_state(trial: Trial) -> TrialState:
-    """Look at a trial's folder: is its run new, started or finished?
-
-    The answer is the run folder's (:meth:`momba.training.run_folder.RunFolder.state`: a
-    momba run is finished when its checkpoint says so at the config's step count, a
-    baseline's, which keeps no checkpoint, when ``metrics.csv`` reaches it), once the folder
-    is known to hold this trial's run (:func:`momba.training.run_folder.config_difference`).
-
-    Raises:
-        ValueError: one line, when the folder holds a run of another config (the
-            sweep file changed), foreign or damaged files, or an unreadable checkpoint.
-    """
-    from momba.training.run_folder import RunFolder, config_difference
-
-    folder = RunFolder(trial.folder)
-    if folder.config_path.is_file():
-        diff = config_difference(folder.read_config(), trial.config)
-        if diff:
-            shown = list(diff.items())[:3]
-            text = ", ".join(f"{k}: {a!r} there, {b!r} here" for k, (a, b) in shown)
-            more = f" and {len(diff) - 3} more" if len(diff) > 3 else ""
-            raise ValueError(
-                f"{folder.path} holds a run of another config ({text}{more}); the sweep file "
-                "changed since it ran: restore it, or use another --root"
-            )
-    state = folder.state(trial.config.steps)
-    return TrialState(state.state, state.step, state.diverged)
-
-
-def _final(folder: Path) -> dict[str, float]:
-    from momba.training.run_folder import RunFolder
-
-    rows = RunFolder(folder).read_metrics()
-    if not rows:
-        return {}
-    last = rows[-1]
-    return {"step": int(last["step"]), **{k: last[k] for k in ("hv", "eum", "wall_s") if k in last}}
-
-
-# ---------------------------------------------------------------------------
-# The trial: what one Ray task does
-# ---------------------------------------------------------------------------
-
-
-def _use_compile_cache(cache_dir: str | None) -> None:
-    """Point JAX's persistent compilation cache at ``cache_dir/<host>`` in this process.
-
-    Trials of one variant compile the same programs; the cache turns the ~10-20 s of
-    XLA compilation of each later trial into a read. A cache chosen by the user
-    (``JAX_COMPILATION_CACHE_DIR``) is left alone.
-    """
-    if cache_dir is None or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        return
-    import jax
-
-    if jax.config.jax_compilation_cache_dir:
-        return
-    path = Path(cache_dir) / socket.gethostname()
-    path.mkdir(parents=True, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", str(path))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-
-
-def run_task(
-    configs: list[Config],
-    folders: list[str | Path],
-    cache_dir: str | None = None,
-    locks: list[str | Path] | None = None,
-    *,
-    exit_with_parent: bool = False,
-) -> list[dict[str, Any]]:
-    """Bring the folders of one task (seeds of one sweep cell) to finished runs, together.
-
-    This is the body of each Ray task; it can also be called directly. It is safe to call
-    again after any interruption (a re-run of a task whose worker died enters here again
-    and resumes from the checkpoints). What it does per folder is the run folder's decision
-    (:func:`momba.training.runs.ensure_runs`, :meth:`~momba.training.run_folder.RunFolder.plan`),
-    once :func:`trial_state` found the folder usable:
-
-    - all finished: ``skipped``;
-    - any started, for an algorithm that resumes (momba): every folder that holds a run,
-      finished ones included (they neither step nor save, but stay in the vmapped batch,
-      so the others continue bit-identically), goes on from its own checkpoint:
-      ``resumed`` (``skipped`` for the finished ones);
-    - new folders: trained from step 0, together (``trained``);
-    - a started run of an algorithm that keeps no checkpoint (a baseline, always a task of
-      one): run again from step 0 in an emptied folder (``restarted``);
-    - a run that diverged (its checkpoint records it): left as it is, out of the batch
-      (``diverged``); a seed that diverges now is reported so too, and its chunk-mates,
-      which the trainer runs to the end, as finished.
-
-    A seed trained beside others differs from the same seed trained alone by float32
-    rounding only (XLA sums a batched matmul in another order; tests/test_seeds.py
-    measures 1 ulp per update). So a folder whose chunk-mates had finished before it was
-    deleted (the only way a task mixes new and existing runs) is retrained without them,
-    and matches the uninterrupted run to ~1e-6, not bit for bit.
-
-    Only one process at a time works on a trial: with ``locks``, the task holds the writer
-    lock of each of its trials' run folders (:func:`trial_lock`, taken in sorted order)
-    from before it looks at the folders until it returns. The kernel drops a lock
-    when its holder dies, so a task that runs while a worker of an earlier, killed session
-    still writes the same folders waits until that worker is gone.
-
-    Args:
-        configs: the trials' configs (one config but for the seed).
-        folders: their run folders, in the same order.
-        cache_dir: JAX compilation cache folder (see :func:`_use_compile_cache`), or ``None``.
-        locks: the trials' lock files (:func:`lock_path`), held from before the folders
-            are read; with ``None`` the folders are still locked (waiting for a holder),
-            from when the runs start.
-        exit_with_parent: end this process at once when its parent process (a Ray
-            worker's raylet) dies, so that a worker of a killed sweep does not go on
-            writing (see :func:`_exit_with_parent`). Set by the sweep for its Ray tasks.
-
-    Returns:
-        One dict per folder: ``{"action": "skipped" | "trained" | "resumed" | "restarted",
-        "seconds": ..., "final": {...}}``, ``{"diverged": line, "final": {...}, "seconds":
-        ...}`` for a run that diverged, or ``{"error": line, "seconds": ...}`` for a folder
-        that cannot be used (:func:`trial_state`'s one-line error, e.g. a damaged file named;
-        the other folders of the task still run).
-
-    Raises:
-        ValueError: one line, when a run fails on bad input (every trial of the task fails).
-    """
-    from momba.training.hooks import DivergenceError
-    from momba.training.runs import ensure_runs
-
-    t0 = time.perf_counter()
-    if exit_with_parent:
-        _exit_with_parent()
-    paths = [Path(f) for f in folders]
-    trials = [Trial(c, f, f.name) for c, f in zip(configs, paths, strict=True)]
-    out: list[dict[str, Any]] = [{} for _ in trials]
-    with contextlib.ExitStack() as held:
-        for lock in sorted(str(p) for p in locks or ()):
-            held.enter_context(trial_lock(lock))
-        states: dict[int, DiskState] = {}
-        for i, trial in enumerate(trials):
-            try:
-                states[i] = trial_state(trial).state
-            except ValueError as e:
-                out[i] = {"error": str(e), "traceback": traceback.format_exc()}
-        if any(state not in ("finished", "diverged") for state in states.values()):
-            _use_compile_cache(cache_dir)
-        usable = list(states)
-        try:
-            ensured = [
-                run.action
-                for run in ensure_runs(
-                    [configs[i] for i in usable],
-                    [paths[i] for i in usable],
-                    rerun_diverged=False,
-                    results=False,
-                    wait=True,
-                    progress=False,
-                )
-            ]
-        except DivergenceError:  # a seed of the chunk diverged; its chunk-mates finished
-            done = {"new": "trained", "started": "resumed", "finished": "skipped"}
-            ensured = [done.get(states[i], "diverged") for i in usable]
-        for i, action in zip(usable, ensured, strict=True):
-            out[i] = _task_entry(trials[i], action)
-    seconds = time.perf_counter() - t0
-    return [{**entry, "seconds": seconds} for entry in out]
-
-
-def _task_entry(trial: Trial, action: str) -> dict[str, Any]:
-    """:func:`run_task`'s entry of a trial it ran (``action``), read back from its folder.
-
-    A folder that is not finished after its run is reported ``diverged`` (its checkpoint
-    records it) or as an error; a damaged file is an error naming it.
-    """
-    try:
-        state = trial_state(trial)
-        if state.state == "diverged":
-            return {"diverged": state.diverged, "final": _final(trial.folder)}
-        if state.state != "finished":
-            return {"error": f"{trial.folder} is {state.state} after its run ({action})"}
-        return {"action": action, "final": _final(trial.folder)}
-    except ValueError as e:
-        return {"error": str(e), "traceback": traceback.format_exc()}
-
-
-def task_id(trials: list[Trial]) -> str:
-    """A task's name: its trial's id, or ``<label>/<env slug>/seed_<a>,<b>,...`` for a chunk."""
-    if len(trials) == 1:
-        return trials[0].id
-    head = trials[0].id.rsplit("/", 1)[0]
-    return f"{head}/seed_" + ",".join(str(t.config.seed) for t in trials)
-
-
-def lock_path(root: str | Path, trial_id: str) -> Path:
-    """The lock file of trial ``trial_id`` under a results root: its run folder's ``.lock``.
-
-    It is the run folder's writer lock (:meth:`momba.training.run_folder.RunFolder.lock`),
-    the one every other writer (``momba train --resume``, ``momba evaluate``) takes too.
-    """
-    from momba.training.files import LOCK_NAME
-
-    return Path(root) / trial_id / LOCK_NAME
-
-
-@contextlib.contextmanager
-def trial_lock(path: str | Path) -> Iterator[None]:
-    """Hold the writer lock :func:`lock_path` names, waiting for it if held.
-
-    The run folder's lock (:func:`momba.training.files.folder_lock` on ``path``'s folder),
-    taken with ``wait=True``: a retried task waits for a dying worker of an earlier session.
-    """
-    from momba.training.files import folder_lock
-
-    with folder_lock(Path(path).parent, wait=True):
-        yield
-
-
-def trial_locked(path: str | Path) -> bool:
-    """Whether some process holds the lock :func:`lock_path` names now."""
-    from momba.training.files import locked_by
-
-    return locked_by(Path(path).parent) is not None
-
-
-def _exit_with_parent(period: float = 0.1) -> None:
-    """End this process (``os._exit``) within ``period`` seconds of its parent's death.
-
-    A Ray worker's parent is its node's raylet. When a sweep's driver is killed, its local
-    Ray goes with it, but workers may run on for seconds, writing their trial folders. A
-    daemon thread polls the parent pid and ends the worker as soon as it changes. The
-    run's files stay consistent (every write is atomic, checkpoints are committed last),
-    and the next session resumes from the last checkpoint. Started once per process.
-    """
-    global _WATCHING_PARENT
-    if _WATCHING_PARENT:
-        return
-    _WATCHING_PARENT = True
-    parent = os.getppid()
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(period)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="momba-exit-with-parent", daemon=True).start()
-
-
-_WATCHING_PARENT = False
-
-
 # ---------------------------------------------------------------------------
 # The driver
 # ---------------------------------------------------------------------------
@@ -436,24 +172,6 @@ class _StatusFile:
             "trials": [o.to_dict() for o in self.outcomes],
         }
         atomic_write(self.path, (json.dumps(record, indent=2) + "\n").encode())
-
-
-@contextlib.contextmanager
-def _root_lock(root: Path) -> Iterator[None]:
-    """Hold an exclusive lock on the results root (released when the process ends)."""
-    import fcntl
-
-    with open(root / LOCK_NAME, "a+") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise ValueError(
-                f"another momba sweep is running on {root}; allowed: one driver per results root"
-            ) from None
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def _connect(address: str | None) -> bool:
@@ -540,17 +258,21 @@ def execute(
     root = sweep.root.resolve()
     root.mkdir(parents=True, exist_ok=True)
     outcomes = [TrialOutcome(t) for t in sweep.trials]
-    with _root_lock(root):
+    with root_lock(root):
         status = _StatusFile(sweep, outcomes)
         pending: set[str] = set()  # ids of the trials not finished on disk
         for o in outcomes:
             try:  # a damaged file fails that trial alone, named in its one-line error
                 state = trial_state(o.trial)
                 if state.state == "finished":
-                    o.status, o.action, o.final = "finished", "skipped", _final(o.trial.folder)
+                    o.status, o.action, o.final = (
+                        "finished",
+                        "skipped",
+                        final_metrics(o.trial.folder),
+                    )
                 elif state.state == "diverged":  # never run into the same divergence again
                     o.status, o.error = "diverged", state.diverged
-                    o.final = _final(o.trial.folder)
+                    o.final = final_metrics(o.trial.folder)
                 else:
                     pending.add(o.trial.id)
             except ValueError as e:

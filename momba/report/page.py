@@ -471,14 +471,9 @@ def _equal_time_markdown(analysis: Analysis, rows: list[dict[str, Any]]) -> list
     return md
 
 
-def _markdown(
-    analysis: Analysis,
-    tables: dict[str, list[dict[str, Any]]],
-    figs: dict[str, list[Path]],
-    out: Path,
-) -> str:
-    col = analysis.collection
-    ref = analysis.reference
+def _header_markdown(analysis: Analysis, tables: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """The report's title, what was read, how scores are computed, the table links."""
+    col, ref = analysis.collection, analysis.reference
     used = sum(1 for r in tables["runs"] if r["used"])
     md = [
         "# momba report",
@@ -498,6 +493,13 @@ def _markdown(
         + "; all of them in [report.json](report.json).",
         "",
     ]
+    return md
+
+
+def _unfinished_markdown(analysis: Analysis) -> list[str]:
+    """The runs left out (or used early) because they did not reach their budget."""
+    col = analysis.collection
+    md: list[str] = []
     left = [r for r in col.runs if not r.finished]
     if left:
         md += [
@@ -527,10 +529,26 @@ def _markdown(
             ),
             "",
         ]
+    return md
+
+
+def _notes_markdown(analysis: Analysis) -> list[str]:
+    """The analysis' notes (what was skipped and why), if any."""
+    md: list[str] = []
     if analysis.notes:
         md += ["## Notes", ""] + [f"- {n}" for n in analysis.notes] + [""]
+    return md
 
-    md += [f"## Aggregate over tasks (normalised by `{ref}`)", ""]
+
+def _aggregate_markdown(
+    analysis: Analysis,
+    tables: dict[str, list[dict[str, Any]]],
+    figs: dict[str, list[Path]],
+    out: Path,
+) -> list[str]:
+    """IQM normalised HV and EUM over tasks, per variant, with its figure."""
+    ref = analysis.reference
+    md = [f"## Aggregate over tasks (normalised by `{ref}`)", ""]
     agg = {(r["label"], r["metric"]): r for r in tables["aggregate"]}
     labels = [lab for lab in analysis.labels if any((lab, m) in agg for m in METRICS)]
     rows = []
@@ -552,8 +570,13 @@ def _markdown(
     ]
     if "aggregate" in figs:
         md += [_figure_links(figs["aggregate"], out, "aggregate normalised scores"), ""]
+    return md
 
-    md += ["## Final scores per task", ""]
+
+def _per_task_markdown(analysis: Analysis, tables: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """Each task's final HV and EUM (IQM and 95% CI) per variant."""
+    col = analysis.collection
+    md = ["## Final scores per task", ""]
     for env in col.env_ids:
         md += [f"### {env}", ""]
         rows = [
@@ -584,8 +607,25 @@ def _markdown(
             ),
             "",
         ]
+    return md
 
-    md += [
+
+def per_step_markdown(analysis: Analysis, rows: list[dict[str, Any]] | None = None) -> list[str]:
+    """The report's "Scores at each evaluation step" section, as Markdown lines.
+
+    docs/results.md copies this section's output.
+
+    Args:
+        analysis: the analysed results root.
+        rows: :func:`per_step_table` ``(analysis)`` (computed when ``None``).
+
+    Returns:
+        The section's parts (a table is one multi-line string); joined with newlines they
+        are the section, a blank line last.
+    """
+    col, ref = analysis.collection, analysis.reference
+    rows_all = per_step_table(analysis) if rows is None else rows
+    md = [
         "## Scores at each evaluation step",
         "",
         f"Mean over seeds (each seed's value in brackets) and the ratio of that mean to "
@@ -594,7 +634,7 @@ def _markdown(
     ]
     for env in col.env_ids:
         rows = []
-        for r in tables["per_step"]:
+        for r in rows_all:
             if r["env_id"] != env:
                 continue
             cells = [f"`{r['label']}`", str(r["step"])]
@@ -609,10 +649,13 @@ def _markdown(
         for m in METRICS:
             headers += [f"{m.upper()} mean (per seed)", f"{m.upper()} / {ref}"]
         md += [f"### {env}", "", _md_table(headers, rows), ""]
+    return md
 
-    md += _equal_time_markdown(analysis, tables["equal_time"])
 
-    md += [
+def _curves_markdown(analysis: Analysis, figs: dict[str, list[Path]], out: Path) -> list[str]:
+    """The training-curve figures, per task (what the x axis and bands mean)."""
+    col = analysis.collection
+    md = [
         "## Training curves",
         "",
         (
@@ -629,8 +672,13 @@ def _markdown(
     ]
     for env in col.env_ids:
         md += [f"### {env}", "", _figure_links(figs[f"curves/{env}"], out, f"{env} curves"), ""]
+    return md
 
-    md += [
+
+def _fronts_markdown(analysis: Analysis, figs: dict[str, list[Path]], out: Path) -> list[str]:
+    """Every seed's final front overlaid, per task."""
+    col = analysis.collection
+    md = [
         "## Pareto fronts",
         "",
         "The final evaluation of every seed overlaid (colour = seed; rings mark each seed's "
@@ -639,8 +687,17 @@ def _markdown(
     ]
     for env in col.env_ids:
         md += [f"### {env}", "", _figure_links(figs[f"fronts/{env}"], out, f"{env} fronts"), ""]
+    return md
 
-    md += ["## Normalisation ablation (FN, ON, WN)", ""]
+
+def _norm_ablation_markdown(
+    analysis: Analysis,
+    tables: dict[str, list[dict[str, Any]]],
+    figs: dict[str, list[Path]],
+    out: Path,
+) -> list[str]:
+    """The FN/ON/WN ablation: its eight cells and their Shapley values."""
+    md = ["## Normalisation ablation (FN, ON, WN)", ""]
     ab = analysis.norm_ablation
     if ab is None:
         md += [
@@ -688,8 +745,17 @@ def _markdown(
             _figure_links(figs["shapley"], out, "normalisation ablation"),
             "",
         ]
+    return md
 
-    md += ["## Critic-size study", ""]
+
+def _critic_size_markdown(
+    analysis: Analysis,
+    tables: dict[str, list[dict[str, Any]]],
+    figs: dict[str, list[Path]],
+    out: Path,
+) -> list[str]:
+    """The critic-size study: final normalised HV against critic width."""
+    md = ["## Critic-size study", ""]
     size_rows, size_tasks = analysis.critic_size
     if not size_rows:
         md += ["*Skipped: it needs runs of at least two critic-size presets (see Notes).*", ""]
@@ -721,4 +787,27 @@ def _markdown(
             _figure_links(figs["critic_size"], out, "critic-size study"),
             "",
         ]
-    return "\n".join(md)
+    return md
+
+
+def _markdown(
+    analysis: Analysis,
+    tables: dict[str, list[dict[str, Any]]],
+    figs: dict[str, list[Path]],
+    out: Path,
+) -> str:
+    """The whole report page: its sections in order, one function each."""
+    sections = [
+        _header_markdown(analysis, tables),
+        _unfinished_markdown(analysis),
+        _notes_markdown(analysis),
+        _aggregate_markdown(analysis, tables, figs, out),
+        _per_task_markdown(analysis, tables),
+        per_step_markdown(analysis, tables["per_step"]),
+        _equal_time_markdown(analysis, tables["equal_time"]),
+        _curves_markdown(analysis, figs, out),
+        _fronts_markdown(analysis, figs, out),
+        _norm_ablation_markdown(analysis, tables, figs, out),
+        _critic_size_markdown(analysis, tables, figs, out),
+    ]
+    return "\n".join(line for section in sections for line in section)

@@ -128,3 +128,42 @@ def test_evaluator_records_a_general_policy_and_a_population():
         assert [r["step"] for r in evaluator.recorders[0].rows] == [7, 9]
     finally:
         evaluator.close()
+
+
+def test_metrics_columns_are_the_declared_metrics():
+    from momba.evaluation.metrics import FRONT_METRICS
+    from momba.training.run_folder import TIMING_COLUMNS
+
+    assert METRIC_COLUMNS == ("step", *FRONT_METRICS, "episodes", *TIMING_COLUMNS, *TRAIN_COLUMNS)
+    metrics = front_metrics(RETURNS, equally_spaced_preferences(2, 3))
+    assert tuple(metrics) == FRONT_METRICS  # the evaluator's row holds exactly these, in order
+
+
+def test_metrics_writer_refuses_an_undeclared_column(tmp_path):
+    folder = RunFolder(tmp_path / "run")
+    folder.create({"steps": 10}, "test")
+    rows = [{"step": 0, "hv": 1.0}, {"step": 5, "hv": 2.0, "grad_norm": 0.5}]
+    with pytest.raises(ValueError) as info:
+        folder.write_metrics(rows)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith("metrics row of step 5 has the undeclared column 'grad_norm'")
+    assert "allowed: step, hv, eum," in message
+    assert not folder.metrics_path.exists()  # nothing written
+    folder.write_metrics(rows[:1])  # a row may leave columns out
+    assert folder.read_metrics()[0]["hv"] == 1.0
+    assert np.isnan(folder.read_metrics()[0]["eum"])
+
+
+def test_front_files_are_listed_by_the_run_folder(tmp_path):
+    folder = RunFolder(tmp_path / "run")
+    folder.create({"steps": 10}, "test")
+    for step in (20, 3, 100):
+        folder.write_front(step, front().to_arrays())
+    (folder.fronts_dir / "notes.txt").write_text("not a front")
+    assert [p.name for p in folder.front_paths()] == [
+        "step_000000003.npz",
+        "step_000000020.npz",
+        "step_000000100.npz",
+    ]
+    assert folder.front_steps() == [3, 20, 100]

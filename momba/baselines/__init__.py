@@ -179,7 +179,7 @@ def _remove_failed_start(out: Path) -> None:
     """
     from momba.training.run_folder import RunFolder
 
-    if not out.is_dir() or any(out.glob("fronts/step_*.npz")):
+    if not out.is_dir() or RunFolder(out).front_paths():
         return
     RunFolder(out).clear()
 

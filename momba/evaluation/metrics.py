@@ -109,6 +109,11 @@ def cardinality(points: np.ndarray | list) -> int:
     return int(len(pareto_front(points)))
 
 
+#: The metrics of one evaluated front, in :func:`front_metrics`' order: the evaluator's
+#: declared columns of ``metrics.csv`` (:data:`momba.training.run_folder.METRIC_COLUMNS`).
+FRONT_METRICS: tuple[str, ...] = ("hv", "eum", "sparsity", "cardinality")
+
+
 def front_metrics(
     points: np.ndarray | list,
     preferences: np.ndarray | list,
@@ -122,7 +127,7 @@ def front_metrics(
         ref_point: ``(d,)`` hypervolume reference; defaults to ``0_d``.
 
     Returns:
-        ``{"hv", "eum", "sparsity", "cardinality"}``.
+        ``{"hv", "eum", "sparsity", "cardinality"}`` (:data:`FRONT_METRICS`, in that order).
     """
     p = _as_points(points)
     ref = np.zeros(p.shape[1]) if ref_point is None else ref_point

@@ -22,10 +22,10 @@ import sys
 from pathlib import Path
 
 from momba.report.collect import find_run_folders
-from momba.training.run_folder import RunFolder
+from momba.training.run_folder import FRONT_GLOB, FRONTS_NAME, RunFolder
 
 #: The files of a run folder that :func:`archive` copies (globs relative to the folder).
-SMALL_FILES = ("config.json", "metrics.csv", "fronts/step_*.npz")
+SMALL_FILES = ("config.json", "metrics.csv", f"{FRONTS_NAME}/{FRONT_GLOB}")
 
 
 def archive(source: str | Path, dest: str | Path) -> list[Path]:

@@ -569,7 +569,7 @@ def _resume_locked(
         if folder.checkpoint_path.exists():
             trainer.restore(i)
         else:  # interrupted before the first checkpoint: start over in the same folder
-            for path in folder.fronts_dir.glob("step_*.npz"):
+            for path in folder.front_paths():
                 path.unlink()
             folder.write_metrics([])
     return trainer.run()

@@ -40,6 +40,7 @@ import numpy as np
 
 from momba.algorithms import can, refusal
 from momba.config import Config, from_dict
+from momba.evaluation.metrics import FRONT_METRICS
 from momba.training.checkpoint import (
     _READ_ERRORS,
     CHECKPOINT_NAME,
@@ -55,7 +56,14 @@ EVALUATIONS_NAME = "evaluations"
 BASELINE_LOG_NAME = "baseline.log"
 #: Prefix of the seed folders of a multi-seed run: ``ROOT/seed_<k>``.
 SEED_PREFIX = "seed_"
+#: Folder of a run folder that holds the evaluated fronts.
+FRONTS_NAME = "fronts"
+#: The names of the evaluated fronts in :data:`FRONTS_NAME` (``step_<N>.npz``), as a glob.
+FRONT_GLOB = "step_*.npz"
 
+#: The columns of :data:`METRIC_COLUMNS` that measure time: they differ between two runs of one
+#: seed and config, every other column is equal (determinism on CPU).
+TIMING_COLUMNS = ("sps", "wall_s", "train_s", "eval_s")
 #: The training columns of :data:`METRIC_COLUMNS`: the last update's metrics, as the
 #: training loop copies them from the update (the evaluation columns come first).
 TRAIN_COLUMNS = (
@@ -84,22 +92,10 @@ TRAIN_COLUMNS = (
 #: target applies to it) and ``reward_term`` the mean ``ρ = ωᵀ r̃``, both in
 #: scaled-return units. Baselines leave the training columns (:data:`TRAIN_COLUMNS`) empty
 #: and fill the others, ``train_s`` included.
-METRIC_COLUMNS = (
-    "step",
-    "hv",
-    "eum",
-    "sparsity",
-    "cardinality",
-    "episodes",
-    "sps",
-    "wall_s",
-    "train_s",
-    "eval_s",
-    *TRAIN_COLUMNS,
-)
-#: The columns of :data:`METRIC_COLUMNS` that measure time: they differ between two runs of one
-#: seed and config, every other column is equal (determinism on CPU).
-TIMING_COLUMNS = ("sps", "wall_s", "train_s", "eval_s")
+#: The columns are the declared metrics: the evaluator's (:data:`momba.evaluation.metrics.
+#: FRONT_METRICS`), the recorder's timing (:data:`TIMING_COLUMNS`) and the agent's
+#: (:data:`TRAIN_COLUMNS`); :meth:`RunFolder.write_metrics` refuses any other key.
+METRIC_COLUMNS = ("step", *FRONT_METRICS, "episodes", *TIMING_COLUMNS, *TRAIN_COLUMNS)
 
 
 class RunFolderError(ValueError):
@@ -284,7 +280,7 @@ class RunFolder:
 
     @property
     def fronts_dir(self) -> Path:  # noqa: D102
-        return self.path / "fronts"
+        return self.path / FRONTS_NAME
 
     def front_path(self, step: int) -> Path:
         """File of the raw front evaluated at ``step``."""
@@ -511,9 +507,24 @@ class RunFolder:
 
     # ----------------------------------------------------------------- results
     def write_metrics(self, rows: list[dict[str, Any]]) -> None:
-        """Rewrite ``metrics.csv`` from all rows so far (atomic)."""
+        """Rewrite ``metrics.csv`` from all rows so far (atomic).
+
+        A row may leave columns out (written empty), never add one.
+
+        Raises:
+            ValueError: one line naming a key that is not a declared column
+                (:data:`METRIC_COLUMNS`), before anything is written.
+        """
+        known = set(METRIC_COLUMNS)
+        for row in rows:
+            if unknown := [k for k in row if k not in known]:
+                raise ValueError(
+                    f"metrics row of step {row.get('step')} has the undeclared column "
+                    f"{unknown[0]!r}; allowed: {', '.join(METRIC_COLUMNS)} (a new metric is "
+                    "declared in FRONT_METRICS, TIMING_COLUMNS or TRAIN_COLUMNS)"
+                )
         buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=METRIC_COLUMNS, extrasaction="ignore")
+        writer = csv.DictWriter(buf, fieldnames=METRIC_COLUMNS)
         writer.writeheader()
         for row in rows:
             writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in METRIC_COLUMNS})
@@ -557,10 +568,14 @@ class RunFolder:
             rows.append(row)
         return rows
 
+    def front_paths(self) -> list[Path]:
+        """The stored front files (``fronts/step_<N>.npz``), sorted by name (so by step)."""
+        return sorted(self.fronts_dir.glob(FRONT_GLOB))
+
     def front_steps(self) -> list[int]:
         """The steps of the stored fronts (``fronts/step_<N>.npz``), increasing."""
         steps = []
-        for path in self.fronts_dir.glob("step_*.npz"):
+        for path in self.front_paths():
             digits = path.stem.removeprefix("step_")
             if digits.isdigit():
                 steps.append(int(digits))

@@ -55,6 +55,7 @@ the whole buffer as segments and replaces the old file (migration on resume).
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import zipfile
@@ -160,6 +161,80 @@ def load_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         CheckpointError: one line, if it is missing, damaged or of another version.
     """
     return _read(Path(path), meta_only=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class CheckpointMeta:
+    """A checkpoint's ``meta`` record, typed.
+
+    What :meth:`momba.training.loop.Trainer.save` writes; every reader but the policy
+    loader (:mod:`momba.policy`, still on the dict of :func:`read_checkpoint_meta`) reads it
+    by attribute.
+
+    Attributes:
+        config: the run's config as stored (``Config.to_dict()``), or ``None``.
+        step: environment steps of the checkpointed state.
+        episodes: training episodes started so far.
+        wall_s: seconds of the run (all sessions, evaluations included) at the checkpoint.
+        train_s: its training seconds (evaluations excluded); ``None`` in a checkpoint written
+            before ``train_s`` existed.
+        rows: the metrics rows up to ``step``.
+        last_train: the last update's metrics (the next row's training columns).
+        saturation_warned: the once-per-run saturation warning was printed.
+        host_rng: the host generator's ``bit_generator.state``.
+        finished: the run reached its step budget.
+        batch_seeds: the seeds trained together, in order (``None``: not recorded).
+        diverged: the one-line divergence report, once the run diverged after it.
+    """
+
+    config: dict[str, Any] | None = None
+    step: int = 0
+    episodes: int = 0
+    wall_s: float = 0.0
+    train_s: float | None = None
+    rows: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    last_train: dict[str, float] = dataclasses.field(default_factory=dict)
+    saturation_warned: bool = False
+    host_rng: dict[str, Any] | None = None
+    finished: bool = False
+    batch_seeds: list[int] | None = None
+    diverged: str | None = None
+
+    @classmethod
+    def from_dict(cls, meta: dict[str, Any]) -> CheckpointMeta:
+        """The record of a stored ``meta`` dict (format keys such as ``buffer`` are dropped)."""
+        train_s = meta.get("train_s")
+        batch = meta.get("batch_seeds")
+        return cls(
+            config=meta.get("config"),
+            step=int(meta.get("step", 0)),
+            episodes=int(meta.get("episodes", 0)),
+            wall_s=float(meta.get("wall_s", 0.0)),
+            train_s=None if train_s is None else float(train_s),
+            rows=list(meta.get("rows", [])),
+            last_train=dict(meta.get("last_train", {})),
+            saturation_warned=bool(meta.get("saturation_warned", False)),
+            host_rng=meta.get("host_rng"),
+            finished=bool(meta.get("finished", False)),
+            batch_seeds=None if batch is None else list(batch),
+            diverged=None if not meta.get("diverged") else str(meta["diverged"]),
+        )
+
+    @classmethod
+    def read(cls, path: str | Path) -> CheckpointMeta:
+        """The record of the checkpoint at ``path`` (its arrays stay unread).
+
+        Raises:
+            CheckpointError: one line, as :func:`load_checkpoint`.
+        """
+        return cls.from_dict(read_checkpoint_meta(Path(path)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON record to store (``diverged`` only once set)."""
+        record = dataclasses.asdict(self)
+        if record["diverged"] is None:
+            del record["diverged"]
+        return record
 
 
 def read_checkpoint_meta(path: Path) -> dict[str, Any]:

@@ -35,11 +35,11 @@ from momba.evaluation import FrontEvaluation
 from momba.evaluation.preferences import check_num_preferences
 from momba.training.checkpoint import (
     SEGMENT_ROWS,
+    CheckpointMeta,
     FaultHook,
     flatten_state,
     load_checkpoint,
     read_checkpoint,
-    read_checkpoint_meta,
     unflatten_state,
     write_checkpoint,
 )
@@ -110,17 +110,17 @@ class _Seed:
     episode_over: bool = True
 
 
-def _restored_train_s(meta: dict[str, Any]) -> float:
+def _restored_train_s(meta: CheckpointMeta) -> float:
     """``train_s`` (seconds) of a checkpoint's ``meta`` record: the clock goes on from it.
 
     A checkpoint written before ``train_s`` existed lacks it; it is then ``wall_s`` less the
     ``eval_s`` of the checkpoint's rows: exact for a single-seed run, an over-estimate by the
     other seeds' evaluations for a seed of a multi-seed run (their joint clock).
     """
-    if "train_s" in meta:
-        return float(meta["train_s"])
-    evaluated = sum(float(r.get("eval_s") or 0.0) for r in meta.get("rows", []))
-    return max(0.0, float(meta["wall_s"]) - evaluated)
+    if meta.train_s is not None:
+        return meta.train_s
+    evaluated = sum(float(r.get("eval_s") or 0.0) for r in meta.rows)
+    return max(0.0, meta.wall_s - evaluated)
 
 
 def _same_run_but_seed(configs: list[Config]) -> None:
@@ -247,23 +247,23 @@ class Trainer:
         if s.folder is None:
             return 0
         arrays = flatten_state(seed_slice(self.state, i))
-        meta = {
-            "config": s.config.to_dict(),
-            "step": s.step,
-            "episodes": s.episodes,
-            "wall_s": self._wall(),
-            "train_s": self.clock.train_s(),
-            "rows": s.rows,
-            "last_train": s.last_train,
-            "saturation_warned": s.saturation_warned,
-            "host_rng": s.rng.bit_generator.state,
-            "finished": s.step >= s.config.steps,
-            "batch_seeds": [t.config.seed for t in self.seeds],  # trained together, in order
-        }
+        meta = CheckpointMeta(
+            config=s.config.to_dict(),
+            step=s.step,
+            episodes=s.episodes,
+            wall_s=self._wall(),
+            train_s=self.clock.train_s(),
+            rows=s.rows,
+            last_train=s.last_train,
+            saturation_warned=s.saturation_warned,
+            host_rng=s.rng.bit_generator.state,
+            finished=s.step >= s.config.steps,
+            batch_seeds=[t.config.seed for t in self.seeds],  # trained together, in order
+        )
         written = write_checkpoint(
             s.folder.path,
             arrays,
-            meta,
+            meta.to_dict(),
             s.buffer,
             segment_rows=self.checkpoint_segment_rows,
             fault=self.checkpoint_fault,
@@ -279,19 +279,20 @@ class Trainer:
         """
         s = self.seeds[i]
         path = s.folder.checkpoint_path
-        if config_difference(read_checkpoint_meta(path).get("config"), s.config):
+        if config_difference(CheckpointMeta.read(path).config, s.config):
             raise ValueError(f"checkpoint {path} belongs to another run (its config differs)")
-        arrays, meta = read_checkpoint(s.folder.path, s.buffer)
+        arrays, record = read_checkpoint(s.folder.path, s.buffer)
+        meta = CheckpointMeta.from_dict(record)
         restored = unflatten_state(self.template, arrays, str(path))
         self.state = jax.tree_util.tree_map(
             lambda all_, one: all_.at[i].set(one), self.state, restored
         )
-        s.rng.bit_generator.state = meta["host_rng"]
-        s.step, s.episodes = int(meta["step"]), int(meta["episodes"])
+        s.rng.bit_generator.state = meta.host_rng
+        s.step, s.episodes = meta.step, meta.episodes
         s.checkpoint_step = s.step
-        s.rows, s.last_train = list(meta["rows"]), dict(meta["last_train"])
-        s.saturation_warned = bool(meta.get("saturation_warned", False))
-        batch, seeds = meta.get("batch_seeds"), [t.config.seed for t in self.seeds]
+        s.rows, s.last_train = list(meta.rows), dict(meta.last_train)
+        s.saturation_warned = meta.saturation_warned
+        batch, seeds = meta.batch_seeds, [t.config.seed for t in self.seeds]
         if batch is not None and sorted(batch) != sorted(seeds):  # another grouping
             tqdm.write(
                 f"warning: {s.folder.path} trained with seeds {list(batch)} together and now "
@@ -299,7 +300,7 @@ class Trainer:
                 "uninterrupted run (a batched update rounds differently)",
                 file=sys.stderr,
             )
-        self.wall_s = max(self.wall_s, float(meta["wall_s"]))  # the joint clock
+        self.wall_s = max(self.wall_s, meta.wall_s)  # the joint clock
         self.train_s = max(self.train_s, _restored_train_s(meta))
         # drop the fronts and metrics rows written after the checkpoint, together: `pick`
         # (the latest front) and `play` (the checkpoint's agent) then see the same step
@@ -548,11 +549,11 @@ def _resume_locked(
         if not entry.can("resume"):  # baselines keep no checkpoint: never overwrite them
             entry.refuse("resume", folder.path)
     metas = [
-        read_checkpoint_meta(f.checkpoint_path) if f.checkpoint_path.exists() else None
+        CheckpointMeta.read(f.checkpoint_path) if f.checkpoint_path.exists() else None
         for f in folders
     ]
     for folder, config, meta in zip(folders, configs, metas, strict=True):
-        if meta is not None and config_difference(meta.get("config"), config):
+        if meta is not None and config_difference(meta.config, config):
             raise ValueError(
                 f"checkpoint {folder.checkpoint_path} belongs to another run (its config differs "
                 f"from {folder.config_path})"
@@ -585,4 +586,4 @@ def load_agent(run_dir: str | Path):
     arrays, meta = load_checkpoint(folder.checkpoint_path)
     template = agent.init(0)
     state = unflatten_state(template, arrays, str(folder.checkpoint_path))
-    return config, agent, state, int(meta["step"])
+    return config, agent, state, CheckpointMeta.from_dict(meta).step

@@ -13,6 +13,7 @@ from typing import Any
 
 from momba.config import Config
 from momba.evaluation import FrontEvaluation
+from momba.training.checkpoint import CheckpointMeta
 from momba.training.run_folder import RunFolder
 
 #: Columns of a metrics row that are counts (``metrics.csv`` reads back every cell as a float).
@@ -41,7 +42,7 @@ class TrainResult:
     finished: bool = False
 
 
-def finished_result(folder: RunFolder, config: Config, meta: dict[str, Any] | None) -> TrainResult:
+def finished_result(folder: RunFolder, config: Config, meta: CheckpointMeta | None) -> TrainResult:
     """The :class:`TrainResult` of a finished run, read from its folder (nothing is trained).
 
     Args:
@@ -69,7 +70,7 @@ def finished_result(folder: RunFolder, config: Config, meta: dict[str, Any] | No
             seed=int(a["seed"]) if "seed" in a else 0,
         )
     if meta is not None:
-        rows = list(meta["rows"])
+        rows = list(meta.rows)
     else:
         rows = [
             {k: int(v) if k in _INTEGER_COLUMNS and v == v else v for k, v in row.items()}

@@ -45,8 +45,8 @@ from momba.training.checkpoint import (
     _READ_ERRORS,
     CHECKPOINT_NAME,
     FORMAT_VERSION,
+    CheckpointMeta,
     _corrupt_reason,
-    read_checkpoint_meta,
 )
 from momba.training.files import LOCK_NAME, atomic_savez, atomic_write, folder_lock, make_dirs
 
@@ -448,13 +448,12 @@ class RunFolder:
         if steps is None:
             steps = int(config.get("steps", 0))
         if self.checkpoint_path.is_file():
-            meta = read_checkpoint_meta(self.checkpoint_path)
-            step = int(meta.get("step", 0))
-            if meta.get("finished") and step >= steps:
-                return RunState("finished", step)
-            if meta.get("diverged"):
-                return RunState("diverged", step, str(meta["diverged"]))
-            return RunState("started", step)
+            meta = CheckpointMeta.read(self.checkpoint_path)
+            if meta.finished and meta.step >= steps:
+                return RunState("finished", meta.step)
+            if meta.diverged:
+                return RunState("diverged", meta.step, meta.diverged)
+            return RunState("started", meta.step)
         if can(str(config.get("algo", "momba")), "resume"):
             return RunState("started")  # no agent on disk: never finished by its metrics
         evaluated = [r["step"] for r in self.read_metrics() if np.isfinite(r.get("step", np.nan))]

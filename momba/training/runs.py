@@ -78,7 +78,7 @@ def ensure_runs(
             every error of the training itself (e.g. a divergence).
     """
     from momba.algorithms import algorithm
-    from momba.training.checkpoint import read_checkpoint_meta
+    from momba.training.checkpoint import CheckpointMeta
     from momba.training.result import finished_result
 
     paths = [Path(f) for f in folders]
@@ -102,7 +102,7 @@ def ensure_runs(
             if plan == "skip" and i not in done:
                 folder = RunFolder(paths[i])
                 meta = (
-                    read_checkpoint_meta(folder.checkpoint_path)
+                    CheckpointMeta.read(folder.checkpoint_path)
                     if results and folder.checkpoint_path.is_file()
                     else None
                 )

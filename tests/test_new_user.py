@@ -89,24 +89,7 @@ def test_failed_baseline_start_leaves_no_folder(tmp_path, monkeypatch, no_build,
     with pytest.raises(ValueError, match=r"eval_prefs=2 is invalid; allowed: an integer >= 3"):
         momba.baselines.train_baseline(config, out)
     assert not out.exists()
-
-    def fails_after_writing(config, out, *, progress, options):  # as the library can
-        RunFolder(out).create(config.to_dict(), "test")
-        (Path(out) / "baseline.log").write_text("started\n")
-        raise ValueError("the library failed")
-
-    fake = types.SimpleNamespace(train=fails_after_writing)
-    monkeypatch.setattr(
-        momba.baselines, "importlib", types.SimpleNamespace(import_module=lambda n: fake)
-    )
-    config = tiny(algo="pgmorl")
-    for folder, existed in ((tmp_path / "new", False), (tmp_path / "empty", True)):
-        if existed:
-            folder.mkdir()
-        for _ in range(2):  # the same start again gets the same error, not "already holds"
-            with pytest.raises(ValueError, match="the library failed"):
-                momba.baselines.train_baseline(config, folder)
-        assert folder.exists() == existed and (not existed or not any(folder.iterdir()))
+    # a start that fails after writing: tests/test_baseline_template.py (a toy baseline)
 
 
 def test_negative_seed_is_a_one_line_error(capsys, no_build):
@@ -341,20 +324,17 @@ def test_bar_says_evaluating_and_which_seed():
 @pytest.mark.parametrize("progress", [True, False])
 def test_baseline_bar_says_evaluating(tiny, progress):
     from momba.baselines.evaluation import Recorder
-    from momba.evaluation import FrontEvaluation
 
-    recorder = Recorder(tiny(algo="gpi-ls"), None, 2, 0.99, progress)
-    seen = []
-    returns = np.array([[1.0, 2.0], [2.0, 1.0]])
+    recorder = Recorder(tiny(algo="gpi-ls", eval_prefs=2), None, 2, 0.99, progress)
+    seen = set()
 
-    def run():
-        seen.append(recorder.bar.desc)
-        prefs = equally_spaced_preferences(2, 2)
-        return FrontEvaluation(prefs, returns, returns[:, None, :], np.ones((2, 1), int))
+    def act(obs, prefs):  # the bar's description while the episodes run
+        seen.add(recorder.bar.desc)
+        return np.zeros((len(obs), 3))
 
-    row = recorder._record(0, None, run, None)
+    row = recorder.evaluate_general(0, None, act)
     recorder.close()
-    assert seen == ["gpi-ls momba/Hopper-v4 evaluating"] and row["hv"] == 3.0
+    assert seen == {"gpi-ls momba/Hopper-v4 evaluating"} and row["step"] == 0
     assert recorder.bar.desc == "gpi-ls momba/Hopper-v4"
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,15 +32,15 @@ from momba.algorithms import algorithm
 from momba.config import Config, from_dict
 from momba.envs import make_batched_env, make_env, num_objectives
 from momba.envs.interface import INTERFACE_KEY, EnvInterface, env_interface
-from momba.evaluation import FrontEvaluation, evaluate_front
-from momba.evaluation.preferences import check_num_preferences, equally_spaced_preferences
+from momba.evaluation import FrontEvaluation
+from momba.evaluation.preferences import check_num_preferences
 from momba.training.checkpoint import (
     SEGMENT_ROWS,
+    CheckpointMeta,
     FaultHook,
     flatten_state,
     load_checkpoint,
     read_checkpoint,
-    read_checkpoint_meta,
     unflatten_state,
     write_checkpoint,
 )
@@ -57,7 +56,7 @@ from momba.training.hooks import (
     SigtermAsInterrupt,
     Tick,
 )
-from momba.training.recorder import Clock, EvaluationRecorder
+from momba.training.recorder import Clock, EvaluationRecorder, Evaluator
 from momba.training.result import TrainResult, finished_result
 from momba.training.run_folder import RunFolder, config_difference, lock_all, seed_folders
 from momba.training.shapes import env_dims
@@ -121,17 +120,17 @@ class _Seed:
     episode_over: bool = True
 
 
-def _restored_train_s(meta: dict[str, Any]) -> float:
+def _restored_train_s(meta: CheckpointMeta) -> float:
     """``train_s`` (seconds) of a checkpoint's ``meta`` record: the clock goes on from it.
 
     A checkpoint written before ``train_s`` existed lacks it; it is then ``wall_s`` less the
     ``eval_s`` of the checkpoint's rows: exact for a single-seed run, an over-estimate by the
     other seeds' evaluations for a seed of a multi-seed run (their joint clock).
     """
-    if "train_s" in meta:
-        return float(meta["train_s"])
-    evaluated = sum(float(r.get("eval_s") or 0.0) for r in meta.get("rows", []))
-    return max(0.0, float(meta["wall_s"]) - evaluated)
+    if meta.train_s is not None:
+        return meta.train_s
+    evaluated = sum(float(r.get("eval_s") or 0.0) for r in meta.rows)
+    return max(0.0, meta.wall_s - evaluated)
 
 
 def _same_run_but_seed(configs: list[Config]) -> None:
@@ -219,12 +218,10 @@ class Trainer:
             self.seeds.append(_Seed(config, folder, buffer, rng))
         self.template = states[0]
         self.state = stack_states(states)
-        self.eval_prefs = equally_spaced_preferences(self.agent.reward_dim, c.eval_prefs)
-        self.eval_env = None
+        self.evaluator = Evaluator(c, self.agent.reward_dim, c.agent.gamma)
         self.wall_s = 0.0  # wall-clock seconds of all sessions of this (joint) run
         self.train_s = 0.0  # the training seconds of wall_s (evaluations excluded)
         self.clock = Clock()  # this session's (run() starts it anew)
-        self.recorders: list[EvaluationRecorder] = []
         guard = DivergenceGuard()
         self.hooks: list[Hook] = [
             SigtermAsInterrupt(),
@@ -262,23 +259,23 @@ class Trainer:
         if s.folder is None:
             return 0
         arrays = flatten_state(seed_slice(self.state, i))
-        meta = {
-            "config": s.config.to_dict(),
-            "step": s.step,
-            "episodes": s.episodes,
-            "wall_s": self._wall(),
-            "train_s": self.clock.train_s(),
-            "rows": s.rows,
-            "last_train": s.last_train,
-            "saturation_warned": s.saturation_warned,
-            "host_rng": s.rng.bit_generator.state,
-            "finished": s.step >= s.config.steps,
-            "batch_seeds": [t.config.seed for t in self.seeds],  # trained together, in order
-        }
+        meta = CheckpointMeta(
+            config=s.config.to_dict(),
+            step=s.step,
+            episodes=s.episodes,
+            wall_s=self._wall(),
+            train_s=self.clock.train_s(),
+            rows=s.rows,
+            last_train=s.last_train,
+            saturation_warned=s.saturation_warned,
+            host_rng=s.rng.bit_generator.state,
+            finished=s.step >= s.config.steps,
+            batch_seeds=[t.config.seed for t in self.seeds],  # trained together, in order
+        )
         written = write_checkpoint(
             s.folder.path,
             arrays,
-            meta,
+            meta.to_dict(),
             s.buffer,
             segment_rows=self.checkpoint_segment_rows,
             fault=self.checkpoint_fault,
@@ -294,19 +291,20 @@ class Trainer:
         """
         s = self.seeds[i]
         path = s.folder.checkpoint_path
-        if config_difference(read_checkpoint_meta(path).get("config"), s.config):
+        if config_difference(CheckpointMeta.read(path).config, s.config):
             raise ValueError(f"checkpoint {path} belongs to another run (its config differs)")
-        arrays, meta = read_checkpoint(s.folder.path, s.buffer)
+        arrays, record = read_checkpoint(s.folder.path, s.buffer)
+        meta = CheckpointMeta.from_dict(record)
         restored = unflatten_state(self.template, arrays, str(path))
         self.state = jax.tree_util.tree_map(
             lambda all_, one: all_.at[i].set(one), self.state, restored
         )
-        s.rng.bit_generator.state = meta["host_rng"]
-        s.step, s.episodes = int(meta["step"]), int(meta["episodes"])
+        s.rng.bit_generator.state = meta.host_rng
+        s.step, s.episodes = meta.step, meta.episodes
         s.checkpoint_step = s.step
-        s.rows, s.last_train = list(meta["rows"]), dict(meta["last_train"])
-        s.saturation_warned = bool(meta.get("saturation_warned", False))
-        batch, seeds = meta.get("batch_seeds"), [t.config.seed for t in self.seeds]
+        s.rows, s.last_train = list(meta.rows), dict(meta.last_train)
+        s.saturation_warned = meta.saturation_warned
+        batch, seeds = meta.batch_seeds, [t.config.seed for t in self.seeds]
         if batch is not None and sorted(batch) != sorted(seeds):  # another grouping
             tqdm.write(
                 f"warning: {s.folder.path} trained with seeds {list(batch)} together and now "
@@ -314,7 +312,7 @@ class Trainer:
                 "uninterrupted run (a batched update rounds differently)",
                 file=sys.stderr,
             )
-        self.wall_s = max(self.wall_s, float(meta["wall_s"]))  # the joint clock
+        self.wall_s = max(self.wall_s, meta.wall_s)  # the joint clock
         self.train_s = max(self.train_s, _restored_train_s(meta))
         # drop the fronts and metrics rows written after the checkpoint, together: `pick`
         # (the latest front) and `play` (the checkpoint's agent) then see the same step
@@ -329,26 +327,19 @@ class Trainer:
 
         The hooks hear of it before (``on_evaluation_start``) and after (``on_evaluation``).
         """
-        s, c = self.seeds[i], self.config
+        s = self.seeds[i]
         jax.block_until_ready(self.state)  # pending updates are training time, not evaluation
         self._call("on_evaluation_start", i)
-        if self.eval_env is None:
-            self.eval_env = make_batched_env(
-                c.env_id, c.eval_prefs * c.eval_episodes, env_kwargs=c.env_kwargs
-            )
         state = seed_slice(self.state, i)
-        front = functools.partial(
-            evaluate_front,
-            self.eval_env,
+        row = self.evaluator.evaluate(
+            i,
+            s.step,
             lambda obs, prefs: np.asarray(self.act(state, obs, prefs)),
-            self.eval_prefs,
-            episodes=c.eval_episodes,
             seed=s.config.seed,
-            gamma=c.agent.gamma,
+            episodes=s.episodes,
+            train=s.last_train,
         )
-        recorder = self.recorders[i]
-        row = recorder.record(s.step, front, episodes=s.episodes, train=s.last_train)
-        s.front = recorder.front
+        s.front = self.evaluator.recorders[i].front
         self._call("on_evaluation", i, row)
         return row
 
@@ -420,7 +411,7 @@ class Trainer:
         for i in np.flatnonzero(tick.active):
             s = self.seeds[i]
             s.step, s.obs, s.episode_over = int(steps[i]), tick.next_obs[i], bool(tick.done[i])
-        tick.evaluate = tick.active & ((steps % c.eval_every == 0) | (steps == c.steps))
+        tick.evaluate = tick.active & self.evaluator.due(steps)
         tick.read = learn & (tick.evaluate | (steps % DIAGNOSTICS_EVERY == 0))
 
     def run(self) -> list[TrainResult]:
@@ -431,7 +422,7 @@ class Trainer:
         """
         c, n = self.config, self.num_seeds
         self.clock = Clock(self.wall_s, self.train_s)  # after any restore: the clock goes on
-        self.recorders = [
+        self.evaluator.recorders = [
             EvaluationRecorder(
                 s.folder,
                 self.clock,
@@ -462,9 +453,7 @@ class Trainer:
                 self._call("on_end")
         finally:
             self.wall_s, self.train_s = self._wall(), self.clock.train_s()
-            if self.eval_env is not None:
-                self.eval_env.close()
-                self.eval_env = None
+            self.evaluator.close()
         num_params = self.agent.num_params(self.template)
         return [
             TrainResult(s.config, s.rows, s.front, num_params, s.folder.path if s.folder else None)
@@ -573,11 +562,11 @@ def _resume_locked(
         if not entry.can("resume"):  # baselines keep no checkpoint: never overwrite them
             entry.refuse("resume", folder.path)
     metas = [
-        read_checkpoint_meta(f.checkpoint_path) if f.checkpoint_path.exists() else None
+        CheckpointMeta.read(f.checkpoint_path) if f.checkpoint_path.exists() else None
         for f in folders
     ]
     for folder, config, meta in zip(folders, configs, metas, strict=True):
-        if meta is not None and config_difference(meta.get("config"), config):
+        if meta is not None and config_difference(meta.config, config):
             raise ValueError(
                 f"checkpoint {folder.checkpoint_path} belongs to another run (its config differs "
                 f"from {folder.config_path})"
@@ -594,7 +583,7 @@ def _resume_locked(
         if folder.checkpoint_path.exists():
             trainer.restore(i)
         else:  # interrupted before the first checkpoint: start over in the same folder
-            for path in folder.fronts_dir.glob("step_*.npz"):
+            for path in folder.front_paths():
                 path.unlink()
             folder.write_metrics([])
     return trainer.run()
@@ -610,4 +599,4 @@ def load_agent(run_dir: str | Path):
     arrays, meta = load_checkpoint(folder.checkpoint_path)
     template = agent.init(0)
     state = unflatten_state(template, arrays, str(folder.checkpoint_path))
-    return config, agent, state, int(meta["step"])
+    return config, agent, state, CheckpointMeta.from_dict(meta).step

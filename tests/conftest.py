@@ -74,3 +74,17 @@ def assert_training_seconds(rows) -> None:
     assert np.all(np.diff(train) > 0), train
     assert np.all(train <= wall) and train[0] >= 0, (train, wall)
     np.testing.assert_allclose(wall - train, evaluated, atol=2e-3 * len(rows))
+
+
+def tiny_train_flags(steps: int) -> list[str]:
+    """`momba train` flags of a tiny CLI run: ``steps`` steps, one evaluation and checkpoint
+    at the end (3 preferences x 1 episode), no learning (learning_starts past the end),
+    8-wide one-block networks."""
+    n = str(steps)
+    return [
+        "--steps", n, "--eval-every", n, "--checkpoint-every", n,
+        "--eval-prefs", "3", "--eval-episodes", "1", "--no-progress",
+        "--set", "learning_starts=1000", "--set", "buffer_size=1000",
+        "--set", "actor.width=8", "--set", "actor.blocks=1",
+        "--set", "critic.width=8", "--set", "critic.blocks=1", "--set", "num_atoms=11",
+    ]  # fmt: skip

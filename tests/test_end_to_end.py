@@ -5,17 +5,12 @@ import json
 
 import numpy as np
 import pytest
+from conftest import tiny_train_flags
 
 import momba.envs
 from momba.cli import main
 
-TINY = [
-    "--steps", "40", "--eval-every", "40", "--checkpoint-every", "40",
-    "--eval-prefs", "3", "--eval-episodes", "1", "--no-progress",
-    "--set", "learning_starts=1000", "--set", "buffer_size=1000",
-    "--set", "actor.width=8", "--set", "actor.blocks=1",
-    "--set", "critic.width=8", "--set", "critic.blocks=1", "--set", "num_atoms=11",
-]  # fmt: skip
+TINY = tiny_train_flags(40)
 
 CASES = {
     "3 objectives": ("momba/Hopper-v3", [], 3, (11,), ["forward", "jump", "energy"]),

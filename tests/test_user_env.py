@@ -7,6 +7,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import tiny_train_flags
 from gymnasium import spaces
 
 from momba.cli import main
@@ -15,13 +16,7 @@ from momba.envs import make_env, validate_env_id
 from momba.policy import load_policy
 
 USER_ID = "userenv_demo:momba-test/Point-v0"
-TINY = [
-    "--steps", "50", "--eval-every", "50", "--checkpoint-every", "50",
-    "--eval-prefs", "3", "--eval-episodes", "1", "--no-progress",
-    "--set", "learning_starts=1000", "--set", "buffer_size=1000",
-    "--set", "actor.width=8", "--set", "actor.blocks=1",
-    "--set", "critic.width=8", "--set", "critic.blocks=1", "--set", "num_atoms=11",
-]  # fmt: skip
+TINY = tiny_train_flags(50)
 
 
 def _forget_user_module():

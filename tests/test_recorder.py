@@ -18,41 +18,64 @@ def front(seconds: float = 0.0) -> FrontEvaluation:
     return FrontEvaluation(prefs, RETURNS, RETURNS[:, None, :], np.ones((2, 1), int))
 
 
+class Timer:
+    """A scripted monotonic clock: time moves only when a test says so (exact seconds)."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def wait(self, seconds: float) -> None:
+        self.now += seconds
+
+
 def test_clock_splits_training_evaluation_and_writing():
     for count_writing in (True, False):
-        clock = Clock(wall_s=100.0, count_writing=count_writing)
+        timer = Timer()
+        clock = Clock(wall_s=100.0, count_writing=count_writing, timer=timer)
+        timer.wait(1.0)  # training
         with clock.evaluation() as timed:
-            time.sleep(0.2)
+            timer.wait(2.0)
         with clock.writing():
-            time.sleep(0.2)
-        assert timed.seconds >= 0.2
-        train_s, wall_s = clock.train_s(), clock.wall_s()
-        assert wall_s - 100.0 == pytest.approx(train_s + timed.seconds, abs=1e-3)
+            timer.wait(4.0)
+        assert timed.seconds == 2.0
         if count_writing:  # writing is training time
-            assert train_s >= 0.2 and wall_s >= 100.4
+            assert clock.read() == (107.0, 5.0)
         else:  # off the clock
-            assert train_s < 0.1 and wall_s < 100.0 + timed.seconds + 0.1
+            assert clock.read() == (103.0, 1.0)
+        assert clock.read() == (clock.wall_s(), clock.train_s())
 
 
 def test_clock_train_s_goes_on_from_the_sessions_before():
-    clock = Clock(wall_s=100.0, train_s=60.0)  # a resumed run: 40 s of it were evaluations
-    time.sleep(0.2)
+    timer = Timer()
+    clock = Clock(wall_s=100.0, train_s=60.0, timer=timer)  # resumed: 40 s were evaluations
+    timer.wait(0.5)
     with clock.evaluation() as timed:
-        time.sleep(0.1)
-    assert 60.2 <= clock.train_s() < 60.2 + 0.15
-    assert clock.wall_s() - clock.train_s() == pytest.approx(40.0 + timed.seconds, abs=1e-3)
+        timer.wait(0.25)
+    assert clock.train_s() == 60.5 and timed.seconds == 0.25
+    assert clock.wall_s() - clock.train_s() == 40.25
 
 
 def test_recorder_rows_carry_training_seconds(tmp_path):
-    recorder = EvaluationRecorder(None, Clock(), env_id="momba/Hopper-v4", label="x")
-    first = recorder.record(0, lambda: front(0.1), episodes=0)
-    time.sleep(0.2)  # training
-    second = recorder.record(40, lambda: front(0.1), episodes=2)
-    assert first["train_s"] < 0.05 and 0.2 <= second["train_s"] < 0.35
-    assert second["wall_s"] - second["train_s"] == pytest.approx(
-        first["eval_s"] + second["eval_s"], abs=2e-3
-    )
-    assert second["sps"] == pytest.approx(40 / (second["train_s"] - first["train_s"]), rel=0.02)
+    timer = Timer()
+    recorder = EvaluationRecorder(None, Clock(timer=timer), env_id="momba/Hopper-v4", label="x")
+
+    def evaluate(seconds: float):
+        def run() -> FrontEvaluation:
+            timer.wait(seconds)
+            return front()
+
+        return run
+
+    first = recorder.record(0, evaluate(0.125), episodes=0)
+    timer.wait(0.5)  # training
+    second = recorder.record(40, evaluate(0.25), episodes=2)
+    assert (first["train_s"], first["eval_s"], first["wall_s"]) == (0, 0.125, 0.125)
+    assert first["sps"] == 0.0  # no step yet
+    assert (second["train_s"], second["eval_s"], second["wall_s"]) == (0.5, 0.25, 0.875)
+    assert second["sps"] == 80.0  # 40 steps over the 0.5 s of training between the two
 
 
 def test_recorder_writes_row_front_csv_and_plot(tmp_path):

@@ -59,18 +59,28 @@ class Clock:
         train_s: ``train_s`` of the sessions before this one (a resumed run's checkpoint).
         count_writing: whether the seconds inside :meth:`writing` count (as training and
             wall time). ``False`` stops the clock while the run folder is written.
+        timer: the monotonic time source in seconds (:func:`time.perf_counter`; tests pass a
+            scripted one).
     """
 
-    def __init__(self, wall_s: float = 0.0, train_s: float = 0.0, *, count_writing: bool = True):
+    def __init__(
+        self,
+        wall_s: float = 0.0,
+        train_s: float = 0.0,
+        *,
+        count_writing: bool = True,
+        timer: Callable[[], float] = time.perf_counter,
+    ):
         self.before_s = float(wall_s)
         self.before_train_s = float(train_s)
         self.count_writing = count_writing
-        self._start = time.perf_counter()
+        self._timer = timer
+        self._start = timer()
         self._eval_s = 0.0  # this session's evaluations
         self._off_s = 0.0  # this session's seconds off the clock
 
     def _elapsed(self) -> float:
-        return time.perf_counter() - self._start - self._off_s
+        return self._timer() - self._start - self._off_s
 
     def wall_s(self) -> float:
         """Seconds of the run so far, all sessions, evaluations included."""
@@ -80,26 +90,34 @@ class Clock:
         """Seconds of the run so far spent training (outside evaluations), all sessions."""
         return self.before_train_s + self._elapsed() - self._eval_s
 
+    def read(self) -> tuple[float, float]:
+        """``(wall_s, train_s)`` from one reading of the timer.
+
+        Read together, they differ by exactly the seconds of the evaluations.
+        """
+        elapsed = self._elapsed()
+        return self.before_s + elapsed, self.before_train_s + elapsed - self._eval_s
+
     @contextlib.contextmanager
     def evaluation(self) -> Iterator[Timed]:
         """Time the block as evaluation: it counts for ``wall_s`` but not as training."""
         timed = Timed()
-        t0 = time.perf_counter()
+        t0 = self._timer()
         try:
             yield timed
         finally:
-            timed.seconds = time.perf_counter() - t0
+            timed.seconds = self._timer() - t0
             self._eval_s += timed.seconds
 
     @contextlib.contextmanager
     def writing(self) -> Iterator[None]:
         """Time the block as writing the run folder (off the clock unless ``count_writing``)."""
-        t0 = time.perf_counter()
+        t0 = self._timer()
         try:
             yield
         finally:
             if not self.count_writing:
-                self._off_s += time.perf_counter() - t0
+                self._off_s += self._timer() - t0
 
 
 class EvaluationRecorder:
@@ -162,7 +180,7 @@ class EvaluationRecorder:
         step = int(step)
         with self.clock.evaluation() as timed:
             front = evaluate()
-        train_s = self.clock.train_s()
+        wall_s, train_s = self.clock.read()
         interval_step, interval_s = self._interval
         seconds = train_s - interval_s
         sps = (step - interval_step) / seconds if step > interval_step and seconds > 0 else 0.0
@@ -175,7 +193,7 @@ class EvaluationRecorder:
             **metrics,
             "episodes": episodes,
             "sps": round(sps, 3),
-            "wall_s": round(self.clock.wall_s(), 3),
+            "wall_s": round(wall_s, 3),
             "train_s": round(train_s, 3),
             "eval_s": round(timed.seconds, 3),
             **(train or {}),

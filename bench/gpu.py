@@ -61,10 +61,6 @@ EVAL_RESERVE_S = 30.0
 SETTLE_STEPS = 200
 
 
-class OutOfTimeError(Exception):
-    """The training reached the budget's deadline (raised by :class:`SpeedProbe`)."""
-
-
 class SpeedProbe(Hook):
     """Times the learning steps of a one-seed training and stops it at ``deadline``.
 
@@ -80,18 +76,19 @@ class SpeedProbe(Hook):
         self.t1: float | None = None
         self.step0 = self.step1 = 0
 
-    def on_step(self, trainer, tick) -> None:  # noqa: D102
-        step = trainer.seeds[0].step
-        last = step >= trainer.config.steps
+    def on_step(self, run, tick) -> None:  # noqa: D102
+        step = run.seeds[0].step
+        last = step >= run.config.steps
         if step == self.start_step or last or time.perf_counter() > self.deadline:
-            jax.block_until_ready(trainer.state)
+            if tick.metrics is not None:
+                jax.block_until_ready(dict(tick.metrics))  # this step's update has run
             now = time.perf_counter()
             if step == self.start_step:
                 self.t0, self.step0 = now, step
             if self.t0 is not None:
                 self.t1, self.step1 = now, step
             if not last and now > self.deadline:
-                raise OutOfTimeError
+                run.request_stop("the benchmark's time budget ran out")
 
     @property
     def steps_per_s(self) -> float | None:
@@ -153,12 +150,8 @@ def measure_training(steps: int, quick: bool, deadline: float) -> dict[str, Any]
     probe = SpeedProbe(start, deadline)
     trainer = Trainer([config], [None], progress=False, hooks=[probe])
     t = time.perf_counter()
-    cut = False
-    try:
-        result = trainer.run()[0]
-        train_s = float(result.rows[-1]["train_s"])
-    except OutOfTimeError:
-        cut, train_s = True, trainer.train_s
+    result = trainer.run()[0]
+    cut, train_s = result.stopped is not None, trainer.train_s
     done = trainer.seeds[0].step
     sps = probe.steps_per_s
     return {

@@ -12,7 +12,7 @@ from momba.agent import Agent, Batch
 from momba.agent.normalisers import RewardScaleState
 from momba.config import AgentConfig, NetworkConfig
 from momba.networks import project_weights
-from momba.training.hooks import saturation_warning
+from momba.training.divergence import saturation_warning
 from momba.training.loop import train
 from momba.training.run_folder import RunFolder
 

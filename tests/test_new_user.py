@@ -29,7 +29,7 @@ from momba.evaluation import (
     min_preferences,
 )
 from momba.training.checkpoint import read_checkpoint_meta, save_checkpoint
-from momba.training.hooks import Progress, restart_rate
+from momba.training.hooks import Progress, RunView, restart_rate
 from momba.training.run_folder import RunFolder
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -287,23 +287,22 @@ def test_restart_rate_drops_the_warm_up_from_the_eta():
     assert rates[0] != pytest.approx(10.0, rel=0.1)
 
 
-def _stub_trainer(num_seeds, seeds):
-    """What the progress hook reads of a trainer."""
-    stub = types.SimpleNamespace(num_seeds=num_seeds)
-    stub.seeds = [
+def _run_view(seeds):
+    """The hooks' view of a run whose seeds ``seeds`` each have one evaluation."""
+    records = [
         types.SimpleNamespace(
             config=types.SimpleNamespace(seed=k), rows=[{"hv": 12.5, "eum": 1.25}], last_train={}
         )
         for k in seeds
     ]
-    return stub
+    return RunView(Config(), records)
 
 
-def _shown(progress, trainer, i):
+def _shown(progress, run, i):
     """The bar's description during seed ``i``'s evaluation, as the trainer calls the hook."""
-    progress.on_evaluation_start(trainer, i)
+    progress.on_evaluation_start(run, i)
     desc = progress.bar.desc
-    progress.on_evaluation(trainer, i, trainer.seeds[i].rows[-1])
+    progress.on_evaluation(run, i, run.seeds[i].last_row)
     return desc
 
 
@@ -311,13 +310,13 @@ def test_bar_says_evaluating_and_which_seed():
     bar = tqdm(total=10, file=io.StringIO(), desc="env x2 seeds")
     progress = Progress()
     progress.bar, progress.desc = bar, "env x2 seeds"
-    stub = _stub_trainer(2, [4, 7])
-    assert _shown(progress, stub, 1) == "env x2 seeds evaluating seed 7"
+    run = _run_view([4, 7])
+    assert _shown(progress, run, 1) == "env x2 seeds evaluating seed 7"
     assert bar.desc == "env x2 seeds"
-    assert Progress.postfix(stub, 1) == {"seed": "7", "hv": "12.5", "eum": "1.25"}
+    assert Progress.postfix(run, 1) == {"seed": "7", "hv": "12.5", "eum": "1.25"}
     bar.set_description_str("env")
     progress.desc = "env"
-    assert _shown(progress, _stub_trainer(1, [0]), 0) == "env evaluating" and bar.desc == "env"
+    assert _shown(progress, _run_view([0]), 0) == "env evaluating" and bar.desc == "env"
     bar.close()
 
 

@@ -5,22 +5,20 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import re
 import subprocess
 import sys
 import textwrap
 
 import gymnasium as gym
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 from test_guard import NAN_AT, NAN_ID  # the env with a NaN reward at a chosen step
 
 from momba.envs import make_env
-from momba.training.checkpoint import load_checkpoint, read_checkpoint_meta
+from momba.training.checkpoint import load_checkpoint, read_checkpoint_meta, save_checkpoint
+from momba.training.divergence import DivergenceError
 from momba.training.files import LOCK_NAME, FolderLockedError, locked_by
-from momba.training.hooks import DivergenceError, Hook
+from momba.training.hooks import Hook
 from momba.training.loop import resume, train
 from momba.training.run_folder import METRIC_COLUMNS, TIMING_COLUMNS, RunFolder
 
@@ -253,38 +251,41 @@ def test_a_nan_observation_at_reset_stops_the_run_by_name(tiny, tmp_path):
     assert folder.state().state == "diverged"
 
 
-class PoisonMoment(Hook):
-    """At step ``at``, one entry of seed 0's critic second moment (Adam's ``nu``) becomes inf."""
+class InterruptAt(Hook):
+    """Ctrl-C once a seed has trained ``step`` steps."""
 
-    def __init__(self, at: int):
-        self.at = at
+    def __init__(self, step: int):
+        self.step = step
 
-    def on_step(self, trainer, tick):
-        if int(tick.steps[0]) == self.at:
-            state = trainer.state
-
-            def poison(path, x):
-                if "critic_opt" in jax.tree_util.keystr(path) and ".nu" in jax.tree_util.keystr(
-                    path
-                ):
-                    return x.at[(0,) * x.ndim].set(jnp.inf)
-                return x
-
-            trainer.state = jax.tree_util.tree_map_with_path(poison, state)
+    def on_step(self, run, tick):
+        if run.seeds[0].step == self.step:
+            raise KeyboardInterrupt
 
 
-def test_an_inf_optimiser_moment_is_never_saved(tiny, tmp_path):
-    # an inf second moment makes its update 0: the parameters stay finite, the weight freezes
-    config = tiny(steps=300, eval_every=300)
+def test_a_checkpoint_with_an_inf_optimiser_moment_is_never_trained_on(tiny, tmp_path):
+    # an inf second moment makes its update 0: the parameters would stay finite and the
+    # weight would freeze, so only the guard over all state can tell
+    config = tiny(steps=300, eval_every=100)
+    run = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        train(config, run, progress=False, hooks=[InterruptAt(250)])
+    folder = RunFolder(run)
+    arrays, meta = load_checkpoint(folder.checkpoint_path)
+    moment = next(k for k in sorted(arrays) if "critic_opt" in k and ".nu" in k)
+    arrays[moment] = arrays[moment].copy()
+    arrays[moment].flat[0] = np.inf
+    save_checkpoint(folder.checkpoint_path, arrays, meta)
+    rows = folder.read_metrics()
     with pytest.raises(DivergenceError) as info:
-        train(config, tmp_path / "run", progress=False, hooks=[PoisonMoment(150)])
+        resume(run, progress=False)
     message = str(info.value)
-    assert re.search(
-        r"non-finite critic_opt\S*\.nu\S* \(optimiser moments, from the gradients\)", message
-    ), message
-    folder = RunFolder(tmp_path / "run")
-    meta = assert_finite(folder)
-    assert meta["step"] <= 150 and meta["diverged"] == message
+    assert "\n" not in message
+    assert message.startswith(f"seed 3 diverged at step {meta['step']}: non-finite critic_opt")
+    assert "(optimiser moments, from the gradients)" in message, message
+    assert load_checkpoint(folder.checkpoint_path)[1]["diverged"] == message
+    assert folder.state().state == "diverged"
+    kept = [(r["step"], r["hv"]) for r in rows if r["step"] <= meta["step"]]
+    assert [(r["step"], r["hv"]) for r in folder.read_metrics()] == kept  # nothing trained
 
 
 def test_a_chunk_in_which_one_seed_diverges(tiny, tmp_path, nan_reward_at):

@@ -1,4 +1,5 @@
 import json
+import operator
 import shutil
 import subprocess
 import sys
@@ -50,7 +51,7 @@ class InterruptAt(Hook):
     def __init__(self, tick: int):
         self.tick, self.ticks = tick, 0
 
-    def on_transition(self, trainer, tick):
+    def on_step(self, run, tick):
         self.ticks += 1
         if self.ticks == self.tick:
             raise KeyboardInterrupt
@@ -215,3 +216,42 @@ def test_resume_refuses_a_baseline_run_and_leaves_it_untouched(tmp_path):
     with pytest.raises(ValueError, match="'capql-mb' baseline run, which keeps no checkpoint"):
         resume(folder.path, progress=False)
     assert folder.metrics_path.read_bytes() == before
+
+
+class StopAt(Hook):
+    """Asks the run to stop once it has trained ``step`` steps; tries to write what it sees."""
+
+    def __init__(self, step: int):
+        self.step, self.refused = step, []
+
+    def on_step(self, run, tick):
+        seed = run.seeds[0]
+        if seed.step == self.step:
+            for attempt in (
+                lambda: setattr(seed, "step", 0),
+                lambda: operator.setitem(seed.last_train, "alpha", 1.0),
+                lambda: operator.setitem(seed.rows[-1], "hv", 0.0),
+                lambda: operator.setitem(tick.active, 0, False),
+            ):
+                try:
+                    attempt()
+                except (AttributeError, TypeError, ValueError) as e:
+                    self.refused.append(type(e).__name__)
+            run.request_stop(f"enough at step {seed.step}")
+            run.request_stop("a later reason")  # the first one is kept
+
+
+def test_a_hook_stops_the_run_and_resume_finishes_it_identically(tiny, tmp_path):
+    reference = train(tiny(), progress=False)  # the same run, in memory, uninterrupted
+    out = tmp_path / "run"
+    stop = StopAt(250)
+    stopped = train(tiny(), out, progress=False, hooks=[stop])
+    assert stopped.stopped == "enough at step 250"
+    assert stop.refused == ["AttributeError", "TypeError", "TypeError", "ValueError"]
+    assert [r["step"] for r in stopped.rows] == [0, 200]  # what the hooks saw, unchanged
+    meta = read_checkpoint_meta(RunFolder(out).checkpoint_path)
+    assert meta["step"] <= 250 and not meta["finished"]  # the last episode boundary's
+    resumed = resume(out, progress=False)
+    assert resumed.stopped is None
+    assert comparable(resumed.rows) == comparable(reference.rows)
+    np.testing.assert_array_equal(resumed.front.episode_returns, reference.front.episode_returns)

@@ -37,7 +37,6 @@ from momba.envs import make_env
 from momba.evaluation import evaluate_front
 from momba.networks import HYPER_KERNEL
 from momba.networks.layers import SimbaTrunk
-from momba.training.hooks import Hook
 from momba.training.loop import Trainer, build_agent
 from momba.training.run_folder import TRAIN_COLUMNS
 
@@ -149,24 +148,18 @@ class Trained:
     buffer: Any
 
 
-class FastEvaluation(Hook):
-    """Evaluates with the fast-compiled ``act``; keeps the one seed's state and records."""
-
-    def on_start(self, trainer):
-        trainer.act = jax.jit(trainer.agent.act, compiler_options=FAST)
-
-    def on_end(self, trainer):
-        s = trainer.seeds[0]
-        state = seed_slice(trainer.state, 0)
-        self.trained = Trained(trainer.agent, state, s.rows, s.last_train, s.front, s.buffer)
-
-
 @functools.cache
 def trained(name: str) -> Trained:
-    """A finished 300-step run of preset ``name`` (tiny networks, in memory)."""
-    keep = FastEvaluation()
-    Trainer(tiny(name, **RUN), progress=False, hooks=[keep]).run()
-    return keep.trained
+    """A finished 300-step run of preset ``name`` (tiny networks, in memory).
+
+    Its evaluations use an ``act`` compiled fast (:data:`FAST`); the trainer's public
+    attributes hold the seed's state and records once :meth:`Trainer.run` returns.
+    """
+    trainer = Trainer(tiny(name, **RUN), progress=False)
+    trainer.act = jax.jit(trainer.agent.act, compiler_options=FAST)
+    trainer.run()
+    s, state = trainer.seeds[0], seed_slice(trainer.state, 0)
+    return Trained(trainer.agent, state, s.rows, s.last_train, s.front, s.buffer)
 
 
 @functools.cache

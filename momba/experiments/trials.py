@@ -167,7 +167,7 @@ def run_task(
     Raises:
         ValueError: one line, when a run fails on bad input (every trial of the task fails).
     """
-    from momba.training.hooks import DivergenceError
+    from momba.training.divergence import DivergenceError
     from momba.training.runs import ensure_runs
 
     t0 = time.perf_counter()

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import sys
+import types
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from momba.agent import Agent, ReplayBuffer, compiled, compiled_seeds, seed_slice, stack_states
+from momba.agent.agent import nonfinite_names
 from momba.algorithms import algorithm
 from momba.config import Config, from_dict
 from momba.envs import make_batched_env, make_env, num_objectives
@@ -40,26 +42,33 @@ from momba.training.checkpoint import (
     FaultHook,
     flatten_state,
     load_checkpoint,
+    mark_diverged,
     read_checkpoint,
     unflatten_state,
     write_checkpoint,
 )
-from momba.training.hooks import (
-    DIAGNOSTICS_EVERY,
-    Checkpoints,
-    Diagnostics,
+from momba.training.divergence import (
     DivergenceError,
-    DivergenceGuard,
-    Evaluations,
-    Hook,
-    Progress,
-    SigtermAsInterrupt,
-    Tick,
+    divergence_report,
+    saturation_warning,
+    state_finite,
+    state_leaf_names,
 )
+from momba.training.hooks import Hook, Progress, RunView, SigtermAsInterrupt, Tick
 from momba.training.recorder import Clock, EvaluationRecorder, Evaluator
 from momba.training.result import TrainResult, finished_result
-from momba.training.run_folder import RunFolder, config_difference, lock_all, seed_folders
+from momba.training.run_folder import (
+    TRAIN_COLUMNS,
+    RunFolder,
+    config_difference,
+    lock_all,
+    seed_folders,
+)
 from momba.training.shapes import env_dims
+
+#: Read the last update's metrics on the host every this many steps of a seed (and at every
+#: evaluation): the divergence check of the update, the progress bar and the saturation warning.
+DIAGNOSTICS_EVERY = 500
 
 __all__ = [
     "DivergenceError",
@@ -118,6 +127,7 @@ class _Seed:
     obs: np.ndarray | None = None
     pref: np.ndarray | None = None
     episode_over: bool = True
+    next_checkpoint: int = 0  # the step after which its next checkpoint is due
 
 
 def _restored_train_s(meta: CheckpointMeta) -> float:
@@ -163,10 +173,10 @@ class Trainer:
     Seeds restored from checkpoints at different steps catch up first: each loop
     tick advances only the seeds at the lowest step, the others keep their state.
 
-    :meth:`run` collects and learns; evaluation, checkpoints, the divergence guard, the
-    diagnostics, the progress bar and SIGTERM are :mod:`momba.training.hooks`, called in
-    :attr:`hooks` order (``hooks`` given here run after the defaults, before the evaluation
-    schedule).
+    :meth:`run` is the whole loop: collect, learn, evaluate if due, checkpoint if due, with
+    the divergence checks (:mod:`momba.training.divergence`) where each value arises. The
+    :attr:`hooks` (:mod:`momba.training.hooks`: SIGTERM, the progress bar, then the ``hooks``
+    given here) only observe it through a read-only :class:`~momba.training.hooks.RunView`.
 
     Args:
         configs: one config per seed, equal except for ``seed`` (validated).
@@ -222,16 +232,8 @@ class Trainer:
         self.wall_s = 0.0  # wall-clock seconds of all sessions of this (joint) run
         self.train_s = 0.0  # the training seconds of wall_s (evaluations excluded)
         self.clock = Clock()  # this session's (run() starts it anew)
-        guard = DivergenceGuard()
-        self.hooks: list[Hook] = [
-            SigtermAsInterrupt(),
-            Checkpoints(guard),
-            guard,
-            Diagnostics(),
-            Progress(progress),
-            *hooks,
-            Evaluations(),
-        ]
+        self.hooks: list[Hook] = [SigtermAsInterrupt(), Progress(progress), *hooks]
+        self.view = RunView(c, self.seeds)  # what the hooks see
 
     @property
     def num_seeds(self) -> int:
@@ -329,7 +331,7 @@ class Trainer:
         """
         s = self.seeds[i]
         jax.block_until_ready(self.state)  # pending updates are training time, not evaluation
-        self._call("on_evaluation_start", i)
+        self._notify("on_evaluation_start", i)
         state = seed_slice(self.state, i)
         row = self.evaluator.evaluate(
             i,
@@ -340,27 +342,82 @@ class Trainer:
             train=s.last_train,
         )
         s.front = self.evaluator.recorders[i].front
-        self._call("on_evaluation", i, row)
+        self._notify("on_evaluation", i, types.MappingProxyType(row))
         return row
 
+    def _notify(self, event: str, *args: Any) -> None:
+        """Tell every hook of ``event``, in :attr:`hooks` order (they see :attr:`view`)."""
+        for hook in self.hooks:
+            getattr(hook, event)(self.view, *args)
+
+    # ------------------------------------------------------------ divergence
     def _alive(self) -> np.ndarray:
         """``(N,)`` whether each seed is still running (has not diverged)."""
         return np.array([s.diverged is None for s in self.seeds])
 
-    def _call(self, event: str, *args: Any) -> None:
-        """Call every hook's ``event`` method, in :attr:`hooks` order."""
-        for hook in self.hooks:
-            getattr(hook, event)(self, *args)
+    def _stop(self, i: int, step: int, what: str) -> None:
+        """Stop seed ``i``: ``what`` became non-finite at ``step`` (recorded in its meta)."""
+        s = self.seeds[i]
+        where = None if s.folder is None else s.folder.path
+        s.diverged = divergence_report(s.config.seed, step, what, where, s.checkpoint_step)
+        if s.folder is not None and s.checkpoint_step is not None:
+            mark_diverged(s.folder.checkpoint_path, s.diverged)
+        if self.num_seeds > 1:
+            tqdm.write(s.diverged, file=sys.stderr)
+
+    @staticmethod
+    def _nonfinite(tick: Tick, values: np.ndarray) -> list[int]:
+        """The active seeds whose row of ``values`` holds a NaN or ±inf."""
+        finite = np.isfinite(values.reshape(len(values), -1)).all(axis=1)
+        return [int(i) for i in np.flatnonzero(tick.active & ~finite)]
+
+    def _check(self, tick: Tick, **arrays: np.ndarray) -> None:
+        """Stop the active seeds whose row of any of ``arrays`` (named by what) is non-finite."""
+        for what, values in arrays.items():
+            for i in self._nonfinite(tick, values):
+                if self.seeds[i].diverged is None:
+                    self._stop(i, int(tick.steps[i]) + 1, what)
+        tick.active &= self._alive()
+
+    def _finite(self, indices: list[int]) -> list[int]:
+        """Stop those of ``indices`` whose state holds a NaN or ±inf; return the others.
+
+        One jitted check of every floating-point leaf of the stacked state
+        (:func:`~momba.training.divergence.state_finite`); the report names the first
+        non-finite leaf and where its values come from.
+        """
+        if not indices:
+            return indices
+        finite = np.asarray(state_finite(self.agent)(self.state))
+        names = None
+        for i in indices:
+            if not finite[i].all():
+                names = names or state_leaf_names(self.template)
+                bad = [names[k] for k in np.flatnonzero(~finite[i])]
+                more = f" and {len(bad) - 1} more leaves" if len(bad) > 1 else ""
+                self._stop(i, self.seeds[i].step, f"{bad[0]}{more}")
+        return [i for i in indices if self.seeds[i].diverged is None]
+
+    def _checkpoint(self, indices: list[int]) -> None:
+        """Checkpoint the seeds ``indices`` whose state is finite; schedule their next one.
+
+        A seed's checkpoint is due at the first episode boundary after every multiple of
+        ``checkpoint_every`` steps (and at its end), so resuming replays the rest exactly.
+        """
+        every = self.config.checkpoint_every
+        for i in self._finite([i for i in indices if self.seeds[i].folder is not None]):
+            self.save(i)
+            self.seeds[i].next_checkpoint = (self.seeds[i].step // every + 1) * every
 
     # ------------------------------------------------------------------ loop
     def _start_episodes(self, indices: list[int]) -> None:
-        """Episode boundary of the seeds ``indices``: the hooks (checkpoints), then reset."""
-        self._call("on_episode_start", indices)
+        """Episode boundary of the seeds ``indices``: reset their envs, draw ω."""
         reset_seeds = [int(self.seeds[i].rng.integers(2**31)) for i in indices]
         obs = self.env.reset(reset_seeds, indices)
-        self._call("on_reset", indices, obs)
         for i in indices:
             s = self.seeds[i]
+            if not np.isfinite(obs[i]).all():
+                self._stop(i, s.step, "observation at reset (from the env's reset)")
             s.obs = obs[i]
             s.pref = s.rng.dirichlet(np.ones(self.agent.reward_dim))  # ω ~ Dir(1_d), whole episode
             s.episodes += 1
@@ -381,19 +438,26 @@ class Trainer:
         random = tick.steps < c.learning_starts
         self.state, actions = self.fns["explore"](self.state, obs, prefs, random, tick.active)
         tick.actions = np.asarray(actions)
-        self._call("on_actions", tick)
-        tick.active &= self._alive()
+        self._finite(self._nonfinite(tick, tick.actions))  # a non-finite state names the cause
+        self._check(tick, **{"action sent to the env (from the actor)": tick.actions})
         next_obs, rewards, terminated, truncated = self.env.step(tick.actions, tick.active)
         tick.next_obs, tick.rewards, tick.done = next_obs, rewards, terminated | truncated
-        self._call("on_transition", tick)
-        tick.active &= self._alive()
+        self._check(
+            tick, **{"reward (from the env)": rewards, "observation (from the env)": next_obs}
+        )
         for i in np.flatnonzero(tick.active):
             a = tick.actions[i]
             self.seeds[i].buffer.add(obs[i], a, rewards[i], next_obs[i], terminated[i], prefs[i])
         self.state = self.fns["observe_reward"](self.state, rewards, tick.done, tick.active)
 
     def _learn(self, tick: Tick, steps: np.ndarray) -> None:
-        """``utd`` updates of every active seed past ``learning_starts`` (one jitted call)."""
+        """``utd`` updates of every active seed past ``learning_starts`` (one jitted call).
+
+        Then every :data:`DIAGNOSTICS_EVERY` steps and before each evaluation the update's
+        metrics come to the host: its ``nonfinite`` code is checked, the rest becomes the
+        seed's ``last_train`` (the next row's training columns), and a saturated critic
+        target is warned of once per run.
+        """
         c, a = self.config, self.config.agent
         tick.learn = learn = tick.active & (steps >= c.learning_starts)
         if learn.any():
@@ -413,12 +477,30 @@ class Trainer:
             s.step, s.obs, s.episode_over = int(steps[i]), tick.next_obs[i], bool(tick.done[i])
         tick.evaluate = tick.active & self.evaluator.due(steps)
         tick.read = learn & (tick.evaluate | (steps % DIAGNOSTICS_EVERY == 0))
+        for i in np.flatnonzero(tick.read):
+            s = self.seeds[i]
+            if code := int(tick.metrics["nonfinite"][i]):
+                self._stop(i, s.step, ", ".join(nonfinite_names(code)) + " (from the update)")
+                continue
+            s.last_train = {k: float(tick.metrics[k][i]) for k in TRAIN_COLUMNS}
+            if not s.saturation_warned and a.critic_loss == "ce":
+                if (message := saturation_warning(s.last_train, a.v_min, a.v_max)) is not None:
+                    s.saturation_warned = True
+                    prefix = "" if self.num_seeds == 1 else f"seed {s.config.seed}: "
+                    tqdm.write(f"{prefix}{message} (step {s.step})", file=sys.stderr)
 
     def run(self) -> list[TrainResult]:
         """Train every seed to ``config.steps`` (from wherever its checkpoint left off).
 
-        Each tick the seeds at the lowest unfinished step collect one transition and learn;
-        then the hooks run (checkpoints, divergence guard, diagnostics, progress, evaluation).
+        A new run checkpoints its initial state and evaluates the untrained policy (step 0).
+        Then each tick the seeds at the lowest unfinished step collect one transition and
+        learn; the hooks observe the tick; each seed due an evaluation (every
+        ``eval_every`` steps and at its end) is evaluated, and each seed at an episode
+        boundary past its next ``checkpoint_every`` step is checkpointed. At the end every
+        seed is checkpointed; a seed that diverged on the way makes the run raise
+        :class:`DivergenceError` (after the others finished). A hook's
+        :meth:`~momba.training.hooks.RunView.request_stop` ends the loop after its tick,
+        without further checkpoints.
         """
         c, n = self.config, self.num_seeds
         self.clock = Clock(self.wall_s, self.train_s)  # after any restore: the clock goes on
@@ -435,30 +517,63 @@ class Trainer:
         ]
         self._obs = np.zeros((n, self.agent.obs_dim))
         self._prefs = np.zeros((n, self.agent.reward_dim))
+        every = c.checkpoint_every
         for s in self.seeds:
             s.episode_over = True
+            s.next_checkpoint = (s.step // every + 1) * every
         steps = np.array([s.step for s in self.seeds])
+        unfinished = [i for i in range(n) if steps[i] < c.steps]  # a finished seed keeps its own
         try:
             with contextlib.ExitStack() as closing:
                 for hook in self.hooks:
-                    closing.callback(hook.close, self)
-                    hook.on_start(self)
+                    closing.callback(hook.close, self.view)
+                    hook.on_start(self.view)
+                self._finite(list(range(n)))  # a restored state too: never train on a NaN
+                # a new run's initial state: a folder never holds evaluations it cannot resume
+                fresh = [i for i, s in enumerate(self.seeds) if s.checkpoint_step is None]
+                self._checkpoint([i for i in fresh if steps[i] == 0])
+                for i in range(n):
+                    if c.eval_at_start and steps[i] == 0 and not self.seeds[i].rows:
+                        self.evaluate(i)  # the untrained policy: the first point
                 while (todo := (steps < c.steps) & self._alive()).any():
                     # lockstep: only the seeds at the lowest unfinished step move this tick
                     tick = Tick(active=todo & (steps == steps[todo].min()), steps=steps.copy())
                     self._collect(tick)
                     steps[tick.active] += 1
                     self._learn(tick, steps)
-                    self._call("on_step", tick)
-                self._call("on_end")
+                    self._notify("on_step", tick.freeze())
+                    for i in np.flatnonzero(tick.evaluate & self._alive()):
+                        self.evaluate(i)
+                    boundary = tick.active & tick.done & (steps < c.steps)
+                    due = [i for i in np.flatnonzero(boundary) if self._due(i)]
+                    self._checkpoint(due)
+                    if self.view.stop_reason is not None:
+                        break
+                else:
+                    self._checkpoint([i for i in unfinished if self.seeds[i].diverged is None])
+                self._notify("on_end")
         finally:
             self.wall_s, self.train_s = self._wall(), self.clock.train_s()
             self.evaluator.close()
+        if diverged := [s.diverged for s in self.seeds if s.diverged is not None]:
+            raise DivergenceError("\n".join(diverged))
         num_params = self.agent.num_params(self.template)
         return [
-            TrainResult(s.config, s.rows, s.front, num_params, s.folder.path if s.folder else None)
+            TrainResult(
+                s.config,
+                s.rows,
+                s.front,
+                num_params,
+                s.folder.path if s.folder else None,
+                stopped=self.view.stop_reason,
+            )
             for s in self.seeds
         ]
+
+    def _due(self, i: int) -> bool:
+        """Whether seed ``i`` (at an episode boundary) is due its next checkpoint."""
+        s = self.seeds[i]
+        return s.diverged is None and s.step >= s.next_checkpoint
 
 
 def train(

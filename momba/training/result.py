@@ -32,6 +32,8 @@ class TrainResult:
         run_dir: the run folder, or ``None`` for an in-memory run.
         finished: the run was already finished: resuming it trained nothing and changed
             nothing.
+        stopped: the reason a hook gave when it stopped the run early
+            (:meth:`momba.training.hooks.RunView.request_stop`), else ``None``.
     """
 
     config: Config
@@ -40,6 +42,7 @@ class TrainResult:
     num_params: dict[str, int]
     run_dir: Path | None
     finished: bool = False
+    stopped: str | None = None
 
 
 def finished_result(folder: RunFolder, config: Config, meta: CheckpointMeta | None) -> TrainResult:

@@ -15,20 +15,18 @@ from __future__ import annotations
 
 import shutil
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from momba.training.hooks import Hook
+from momba.training.hooks import Hook, RunView
 from momba.training.run_folder import METRIC_COLUMNS
-
-if TYPE_CHECKING:
-    from momba.training.loop import Trainer
 
 #: The event folder inside each run folder.
 TENSORBOARD_DIR = "tensorboard"
 
 
-def scalar_columns(row: dict[str, Any]) -> dict[str, float]:
+def scalar_columns(row: Mapping[str, Any]) -> dict[str, float]:
     """One metrics row as scalars: every ``metrics.csv`` column but ``step`` with a value."""
     return {k: float(row[k]) for k in METRIC_COLUMNS if k != "step" and row.get(k) is not None}
 
@@ -52,17 +50,17 @@ class TensorBoard(Hook):
         """The event folder of the run folder ``run_dir``."""
         return Path(run_dir) / TENSORBOARD_DIR
 
-    def on_start(self, trainer: Trainer) -> None:  # noqa: D102
+    def on_start(self, run: RunView) -> None:  # noqa: D102
         from tensorboard.summary.writer.event_file_writer import EventFileWriter
 
-        for s in trainer.seeds:
+        for s in run.seeds:
             if s.folder is None:
                 raise ValueError(
-                    f"TensorBoard logging of seed {s.config.seed} without a run folder is "
+                    f"TensorBoard logging of seed {s.seed} without a run folder is "
                     "invalid; allowed: a run folder for every seed (out=...)"
                 )
-        for s in trainer.seeds:
-            path = self.log_dir(s.folder.path)
+        for s in run.seeds:
+            path = self.log_dir(s.folder)
             shutil.rmtree(path, ignore_errors=True)  # the CSV's rows, nothing else
             writer = EventFileWriter(str(path))
             self._writers.append(writer)
@@ -70,12 +68,12 @@ class TensorBoard(Hook):
                 self._write(writer, row)
             writer.flush()
 
-    def on_evaluation(self, trainer: Trainer, i: int, row: dict[str, Any]) -> None:  # noqa: D102
+    def on_evaluation(self, run: RunView, i: int, row: Mapping[str, Any]) -> None:  # noqa: D102
         self._write(self._writers[i], row)
         self._writers[i].flush()
 
     @staticmethod
-    def _write(writer: Any, row: dict[str, Any]) -> None:
+    def _write(writer: Any, row: Mapping[str, Any]) -> None:
         from tensorboard.compat.proto.event_pb2 import Event
         from tensorboard.compat.proto.summary_pb2 import Summary
 
@@ -83,7 +81,7 @@ class TensorBoard(Hook):
         event = Event(wall_time=time.time(), step=int(row["step"]), summary=Summary(value=values))
         writer.add_event(event)
 
-    def close(self, trainer: Trainer) -> None:  # noqa: D102
+    def close(self, run: RunView) -> None:  # noqa: D102
         for writer in self._writers:
             writer.close()
         self._writers.clear()

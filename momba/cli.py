@@ -9,13 +9,16 @@ to look at. Every flag overrides one field; ``--set KEY=VALUE`` reaches any conf
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import re
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from momba._lazy import lazy_attributes
+from momba.cli_args import NO_PROGRESS, Flag, command, path_flag
+from momba.config import Config
 
 if TYPE_CHECKING:
     from momba.algorithms import Algorithm
@@ -31,148 +34,24 @@ __getattr__ = lazy_attributes(
     },
 )
 
-#: The embedded default of ``momba train`` (CLI defaults; the paper's runs pass --steps 1000000).
-DEMO = {
-    "env_id": "momba/Walker2d-v4",
-    "steps": 3000,
-    "eval_every": 1500,
-    "checkpoint_every": 1000,
-    "eval_prefs": 100,
-    "eval_episodes": 5,
-    "seed": 0,
-}
 
+@dataclasses.dataclass(frozen=True)
+class TrainFlag(Flag):
+    """A training flag of ``momba train``: :func:`check_resume` refuses it beside ``--resume``.
 
-def _train_parser(sub) -> None:
-    p = sub.add_parser(
-        "train",
-        help="train an agent (bare: a ~4-minute demo on momba/Walker2d-v4)",
-        description="Train momba on one seed, or on several together with --seeds (or a "
-        "baseline with --algo), and evaluate it with the paper's protocol "
-        "(every --eval-every steps and at the end; HV with reference point 0).",
-        epilog="The progress bar shows the last evaluation's hv and eum and the last "
-        "update's critic diagnostics: ends=A/B is the share of the critic's target mass on "
-        "its lowest/highest atom (v_min/v_max; near 1 means the return is clipped at the "
-        "support's end), soft the mean entropy bonus -alpha*log pi and rho the mean "
-        "scalarised scaled reward w.r, both in scaled-return units (docs/agent.md, "
-        "metrics.csv columns target_mass_vmin/vmax, soft_term, reward_term).",
-    )
-    p.add_argument(
-        "--env",
-        dest="env_id",
-        default=DEMO["env_id"],
-        help="env id (default %(default)s): a momba id, a continuous-action MO-Gymnasium id, "
-        "an id your package registers, or package.module:Env-v0 (the module is imported "
-        "first); env keyword arguments: --set env_kwargs.NAME=VALUE",
-    )
-    p.add_argument(
-        "--steps",
-        type=int,
-        default=DEMO["steps"],
-        help="environment steps (default %(default)s; the paper uses 1000000)",
-    )
-    p.add_argument("--seed", type=int, default=DEMO["seed"], help="seed (default %(default)s)")
-    p.add_argument(
-        "--seeds",
-        type=parse_seeds,
-        default=None,
-        metavar="LIST",
-        help="train several seeds together in one process, e.g. 0-9 or 0,3,5-7 (one "
-        "vmap-ed update; each seed gets its own run folder OUT/seed_<k>)",
-    )
-    p.add_argument(
-        "--algo",
-        default="momba",
-        help="momba (default) or a baseline: capql-mb, gpi-ls, pgmorl, dpmorl "
-        '(needs pip install -e ".[baselines]")',
-    )
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="new run folder (default runs/<env>-<preset>-s<seed>-<time>)",
-    )
-    p.add_argument(
-        "--eval-every",
-        type=int,
-        default=DEMO["eval_every"],
-        help="evaluate every N steps, and at the end (default %(default)s)",
-    )
-    p.add_argument(
-        "--eval-prefs",
-        type=int,
-        default=DEMO["eval_prefs"],
-        help="evaluation preferences, at least max(2, the env's objectives) (default %(default)s)",
-    )
-    p.add_argument(
-        "--eval-episodes",
-        type=int,
-        default=DEMO["eval_episodes"],
-        help="episodes per preference (default %(default)s)",
-    )
-    p.add_argument(
-        "--checkpoint-every",
-        type=int,
-        default=DEMO["checkpoint_every"],
-        help="checkpoint at the first episode end after every N steps (default %(default)s)",
-    )
-    p.add_argument(
-        "--preset", default="momba", help="named config (default %(default)s; see `momba presets`)"
-    )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override any config field, e.g. --set critic.width=512 (agent fields may "
-        "drop the 'agent.' prefix)",
-    )
-    p.add_argument(
-        "--resume",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help="continue the interrupted run in DIR, or all seed_<k> runs in DIR, with its stored "
-        "config (training flags are refused; a finished run is left as it is)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--tensorboard",
-        action="store_true",
-        help="also log the metrics.csv columns as TensorBoard scalars in each run folder's "
-        'tensorboard/ (momba runs; needs pip install -e ".[tensorboard]")',
-    )
+    Attributes:
+        field: the :class:`momba.config.Config` field the flag sets (its ``dest``), or
+            ``None``. Errors in a field's value name the flag (:func:`flag_error`). A field
+            flag's default is the demo's; given as ``None``, it is :class:`Config`'s.
+    """
 
+    field: str | None = None
 
-def _evaluate_parser(sub) -> None:
-    p = sub.add_parser(
-        "evaluate",
-        help="re-evaluate the latest checkpoint of a run folder",
-        description="Re-evaluate the latest checkpoint of a momba run folder with the paper's "
-        "protocol and write RUN_DIR/evaluations/step_<N>-p<P>-e<E>-s<S>.{npz,json}; prints the "
-        "metrics as JSON. Baseline runs keep no checkpoint and are not re-evaluated.",
-    )
-    p.add_argument("run_dir", type=Path, help="a run folder written by momba train")
-    p.add_argument(
-        "--eval-prefs",
-        type=int,
-        default=100,
-        help="evaluation preferences, at least max(2, the env's objectives) (default %(default)s)",
-    )
-    p.add_argument(
-        "--eval-episodes",
-        type=int,
-        default=5,
-        help="episodes per preference, at least 1 (default %(default)s)",
-    )
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=0,
-        help="base seed of the evaluation episodes, at least 0 (default %(default)s)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    def __post_init__(self) -> None:
+        if self.field is not None:
+            object.__setattr__(self, "dest", self.field)
+            if self.default is None:
+                object.__setattr__(self, "default", getattr(Config(), self.field))
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -185,17 +64,122 @@ def parse_seeds(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+#: Every argument of ``momba train``, in ``--help`` order: the parser, :data:`DEMO`,
+#: :data:`FLAGS` and :func:`check_resume` are made from it. :class:`TrainFlag` rows are
+#: training flags; the others control how the run is shown and logged.
+TRAIN_FLAGS: tuple[Flag, ...] = (
+    TrainFlag(
+        "--env",
+        "env id (default %(default)s): a momba id, a continuous-action MO-Gymnasium id, an id "
+        "your package registers, or package.module:Env-v0 (the module is imported first); "
+        "env keyword arguments: --set env_kwargs.NAME=VALUE",
+        default="momba/Walker2d-v4",
+        field="env_id",
+    ),
+    TrainFlag(
+        "--steps",
+        "environment steps (default %(default)s; the paper uses 1000000)",
+        default=3000,
+        type=int,
+        field="steps",
+    ),
+    TrainFlag("--seed", "seed (default %(default)s)", type=int, field="seed"),
+    TrainFlag(
+        "--seeds",
+        "train several seeds together in one process, e.g. 0-9 or 0,3,5-7 (one vmap-ed "
+        "update; each seed gets its own run folder OUT/seed_<k>)",
+        type=parse_seeds,
+        metavar="LIST",
+    ),
+    TrainFlag(
+        "--algo",
+        "momba (default) or a baseline: capql-mb, gpi-ls, pgmorl, dpmorl "
+        '(needs pip install -e ".[baselines]")',
+        field="algo",
+    ),
+    TrainFlag("--out", "new run folder (default runs/<env>-<preset>-s<seed>-<time>)", type=Path),
+    TrainFlag(
+        "--eval-every",
+        "evaluate every N steps, and at the end (default %(default)s)",
+        default=1500,
+        type=int,
+        field="eval_every",
+    ),
+    TrainFlag(
+        "--eval-prefs",
+        "evaluation preferences, at least max(2, the env's objectives) (default %(default)s)",
+        type=int,
+        field="eval_prefs",
+    ),
+    TrainFlag(
+        "--eval-episodes",
+        "episodes per preference (default %(default)s)",
+        type=int,
+        field="eval_episodes",
+    ),
+    TrainFlag(
+        "--checkpoint-every",
+        "checkpoint at the first episode end after every N steps (default %(default)s)",
+        default=1000,
+        type=int,
+        field="checkpoint_every",
+    ),
+    TrainFlag("--preset", "named config (default %(default)s; see `momba presets`)", "momba"),
+    TrainFlag(
+        "--set",
+        "override any config field, e.g. --set critic.width=512 (agent fields may drop the "
+        "'agent.' prefix)",
+        default=[],
+        dest="overrides",
+        action="append",
+        metavar="KEY=VALUE",
+    ),
+    path_flag(
+        "--resume",
+        "continue the interrupted run in DIR, or all seed_<k> runs in DIR, with its stored "
+        "config (training flags are refused; a finished run is left as it is)",
+        metavar="DIR",
+    ),
+    NO_PROGRESS,
+    Flag(
+        "--tensorboard",
+        "also log the metrics.csv columns as TensorBoard scalars in each run folder's "
+        'tensorboard/ (momba runs; needs pip install -e ".[tensorboard]")',
+        action="store_true",
+    ),
+)
+
+_FIELD_FLAGS = [f for f in TRAIN_FLAGS if isinstance(f, TrainFlag) and f.field is not None]
+
+#: The embedded default of ``momba train``: the config fields its flags set, by field
+#: (from :data:`TRAIN_FLAGS`; the paper's runs pass --steps 1000000).
+DEMO: dict[str, Any] = {f.field: f.default for f in _FIELD_FLAGS}
+
 #: Config fields set by a ``momba train`` flag: their errors name the flag, not the field.
-FLAGS = {
-    "env_id": "--env",
-    "steps": "--steps",
-    "seed": "--seed",
-    "eval_every": "--eval-every",
-    "eval_prefs": "--eval-prefs",
-    "eval_episodes": "--eval-episodes",
-    "checkpoint_every": "--checkpoint-every",
-    "algo": "--algo",
-}
+FLAGS: dict[str, str] = {f.field: f.name for f in _FIELD_FLAGS}
+
+
+def _train_flag(name: str) -> Flag:
+    """The row of :data:`TRAIN_FLAGS` named ``name`` (``--eval-prefs``)."""
+    return next(f for f in TRAIN_FLAGS if f.name == name)
+
+
+#: The arguments of ``momba evaluate``: the evaluation flags are ``momba train``'s.
+EVALUATE_FLAGS: tuple[Flag, ...] = (
+    path_flag("run_dir", "a run folder written by momba train"),
+    _train_flag("--eval-prefs"),
+    dataclasses.replace(
+        _train_flag("--eval-episodes"),
+        help="episodes per preference, at least 1 (default %(default)s)",
+    ),
+    Flag(
+        "--seed",
+        "base seed of the evaluation episodes, at least 0 (default %(default)s)",
+        default=0,
+        type=int,
+    ),
+    NO_PROGRESS,
+)
 
 
 def flag_error(message: str) -> str:
@@ -251,19 +235,28 @@ def _resume_dirs(path: Path) -> list[Path]:
     return seeds
 
 
-#: ``momba train`` defaults other than DEMO's: a flag that differs was given on the command line.
-_TRAIN_DEFAULTS = {**DEMO, "seeds": None, "algo": "momba", "out": None, "preset": "momba"}
+def check_resume(args: argparse.Namespace) -> None:
+    """Refuse the training flags (:class:`TrainFlag` rows) given beside ``--resume``.
 
+    ``--resume`` trains with the run's stored config; a training flag counts as given when
+    its value differs from its default.
 
-def _resume_conflicts(args: argparse.Namespace) -> list[str]:
-    """The training flags given beside ``--resume`` (it trains with the run's stored config)."""
-    names = {"env_id": "--env", "out": "--out", "preset": "--preset", "seeds": "--seeds"}
+    Raises:
+        ValueError: one line naming every training flag given and the flags allowed.
+    """
     given = [
-        names.get(key) or FLAGS[key]
-        for key, default in _TRAIN_DEFAULTS.items()
-        if getattr(args, key) != default
+        f.name
+        for f in TRAIN_FLAGS
+        if isinstance(f, TrainFlag) and getattr(args, f.attribute) != f.default
     ]
-    return given + (["--set"] if args.overrides else [])
+    if given:
+        allowed = [f.name for f in TRAIN_FLAGS if not isinstance(f, TrainFlag)]
+        allowed.remove("--resume")
+        raise ValueError(
+            f"{', '.join(given)} cannot be used with --resume {args.resume}, which continues "
+            f"the run with its stored config; allowed with --resume: {', '.join(allowed)} "
+            "(to train longer or differently, start a new run with --out NEW_DIR)"
+        )
 
 
 def _summary(result) -> str:
@@ -305,14 +298,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
         hooks.append(TensorBoard())
     if args.resume is not None:
-        conflicts = _resume_conflicts(args)
-        if conflicts:
-            raise ValueError(
-                f"{', '.join(conflicts)} cannot be used with --resume {args.resume}, which "
-                "continues the run with its stored config; allowed with --resume: --no-progress, "
-                "--tensorboard "
-                "(to train longer or differently, start a new run with --out NEW_DIR)"
-            )
+        check_resume(args)
         from momba.training.runs import ensure_runs
 
         dirs = _resume_dirs(args.resume)
@@ -411,30 +397,24 @@ def _cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
-def _params_parser(sub) -> None:
-    p = sub.add_parser(
-        "params",
-        help="trainable parameter counts per preset and critic-size point",
-        description="Count the trainable parameters of each preset's agent on each env "
-        "(from the shapes of Agent.init(0); nothing is trained).",
-    )
-    p.add_argument(
+#: The arguments of ``momba params``.
+PARAMS_FLAGS: tuple[Flag, ...] = (
+    Flag(
         "--env",
+        "env ids whose dimensions to use (default: the 7 momba tasks)",
         dest="env_ids",
-        nargs="+",
-        default=None,
         metavar="ENV_ID",
-        help="env ids whose dimensions to use (default: the 7 momba tasks)",
-    )
-    p.add_argument(
-        "--preset",
-        dest="preset_names",
         nargs="+",
-        default=None,
+    ),
+    Flag(
+        "--preset",
+        "presets to count (default: all, see `momba presets`)",
+        dest="preset_names",
         metavar="NAME",
-        help="presets to count (default: all, see `momba presets`)",
-    )
-    p.add_argument("--markdown", action="store_true", help="print Markdown tables")
+        nargs="+",
+    ),
+    Flag("--markdown", "print Markdown tables", action="store_true"),
+)
 
 
 def _table(headers: list[str], rows: list[list[str]], markdown: bool) -> str:
@@ -573,28 +553,66 @@ def join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``momba`` command."""
-    description = __doc__.splitlines()[0].replace("``", "")  # no reST markup in --help
-    parser = _Parser(prog="momba", description=description)
-    parser.add_argument("--version", action="version", version=f"momba {_version()}")
-    sub = parser.add_subparsers(dest="command", required=True)
-    _train_parser(sub)
-    _evaluate_parser(sub)
-    sub.add_parser(
-        "presets",
-        help="list the named configs",
-        description="List the named configs (presets) with a one-line description each; "
-        "train one with momba train --preset NAME, see docs/variants.md.",
-    )
-    _params_parser(sub)
+def parser() -> argparse.ArgumentParser:
+    """The parser of the ``momba`` command and all its subcommands."""
     from momba import experiments, report
     from momba.deploy import cli as deploy
 
+    description = __doc__.splitlines()[0].replace("``", "")  # no reST markup in --help
+    top = _Parser(prog="momba", description=description)
+    top.add_argument("--version", action="version", version=f"momba {_version()}")
+    sub = top.add_subparsers(dest="command", required=True)
+    command(
+        sub,
+        "train",
+        "train an agent (bare: a ~4-minute demo on momba/Walker2d-v4)",
+        "Train momba on one seed, or on several together with --seeds (or a baseline with "
+        "--algo), and evaluate it with the paper's protocol (every --eval-every steps and at "
+        "the end; HV with reference point 0).",
+        TRAIN_FLAGS,
+        epilog="The progress bar shows the last evaluation's hv and eum and the last "
+        "update's critic diagnostics: ends=A/B is the share of the critic's target mass on "
+        "its lowest/highest atom (v_min/v_max; near 1 means the return is clipped at the "
+        "support's end), soft the mean entropy bonus -alpha*log pi and rho the mean "
+        "scalarised scaled reward w.r, both in scaled-return units (docs/agent.md, "
+        "metrics.csv columns target_mass_vmin/vmax, soft_term, reward_term).",
+    )
+    command(
+        sub,
+        "evaluate",
+        "re-evaluate the latest checkpoint of a run folder",
+        "Re-evaluate the latest checkpoint of a momba run folder with the paper's protocol and "
+        "write RUN_DIR/evaluations/step_<N>-p<P>-e<E>-s<S>.{npz,json}; prints the metrics as "
+        "JSON. Baseline runs keep no checkpoint and are not re-evaluated.",
+        EVALUATE_FLAGS,
+    )
+    command(
+        sub,
+        "presets",
+        "list the named configs",
+        "List the named configs (presets) with a one-line description each; train one with "
+        "momba train --preset NAME, see docs/variants.md.",
+    )
+    command(
+        sub,
+        "params",
+        "trainable parameter counts per preset and critic-size point",
+        "Count the trainable parameters of each preset's agent on each env (from the shapes "
+        "of Agent.init(0); nothing is trained).",
+        PARAMS_FLAGS,
+    )
     experiments.add_parser(sub)
     report.add_parser(sub)
     deploy.add_parsers(sub)  # pick, play, export
-    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``momba`` command."""
+    from momba import experiments, report
+    from momba.deploy import cli as deploy
+
+    args = parser().parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     commands = {
         "train": _cmd_train,
         "evaluate": _cmd_evaluate,

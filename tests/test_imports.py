@@ -45,7 +45,13 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("experiments/report/deploy", ("momba.experiments", "momba.report", "momba.deploy")),
     (
         "cli",
-        ("momba.cli", "momba.experiments.cli", "momba.report.cli", "momba.deploy.cli"),
+        (
+            "momba.cli",
+            "momba.cli_args",
+            "momba.experiments.cli",
+            "momba.report.cli",
+            "momba.deploy.cli",
+        ),
     ),
 ]
 

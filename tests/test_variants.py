@@ -9,7 +9,6 @@ and ``momba-vector`` run the real training loop (300 steps) instead of bare upda
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import functools
 import re
@@ -332,9 +331,7 @@ def test_bad_overrides_are_one_line_errors(key, value, fragment):
 
 
 def test_cli_train_flags_reach_presets_and_short_keys(capsys):
-    parser = argparse.ArgumentParser()
-    cli._train_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["train", "--preset", "capql", "--set", "critic.width=512"])
+    args = cli.parser().parse_args(["train", "--preset", "capql", "--set", "critic.width=512"])
     config = cli.build_config(args)
     assert config.agent.architecture == "mlp" and config.agent.critic.width == 512
     assert cli.main(["train", "--preset", "capql", "--set", "critic.blocks=-1"]) == 2

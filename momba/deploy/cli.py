@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from momba.cli_args import Flag, OneOf, command, out_flag, path_flag
+
 
 def _size(text: str) -> tuple[int, int]:
     width, sep, height = text.lower().partition("x")
@@ -18,106 +20,128 @@ def _size(text: str) -> tuple[int, int]:
     return int(width), int(height)
 
 
-_RUN_HELP = "a run folder written by momba train (for a --seeds run: one seed_<k> folder)"
+#: The run folder that ``pick``, ``play`` and ``export`` read.
+_RUN = path_flag(
+    "run_dir",
+    "a run folder written by momba train (for a --seeds run: one seed_<k> folder)",
+    metavar="RUN",
+)
+#: The checkpoint that ``play`` and ``export`` load.
+_STEP = Flag("--step", "checkpoint step (default latest)", type=int)
+
+#: The arguments of ``momba pick``.
+PICK_FLAGS: tuple[Flag | OneOf, ...] = (
+    _RUN,
+    OneOf(
+        (
+            Flag(
+                "--weights",
+                "non-negative utility weights, one per objective, e.g. 0.3,0.7 (scaled to sum "
+                "to 1)",
+                metavar="W",
+            ),
+            Flag("--maximize", "objective to maximise (name or index)", metavar="OBJ"),
+        )
+    ),
+    Flag(
+        "--at-least",
+        "lower bound on an objective's mean return (with --maximize; repeatable)",
+        default=[],
+        metavar="OBJ=VALUE",
+        action="append",
+    ),
+    Flag(
+        "--from",
+        "pick from this evaluation instead of the last training evaluation, e.g. a "
+        "re-evaluation evaluations/step_<N>-p<P>-e<E>-s<S>.npz written by momba evaluate "
+        "(relative to RUN)",
+        type=Path,
+        dest="source",
+        metavar="FILE.npz",
+    ),
+    Flag("--json", "print the choice as JSON", action="store_true"),
+    path_flag("--html", "write the interactive front", metavar="OUT.html"),
+)
+
+#: The arguments of ``momba play``.
+PLAY_FLAGS: tuple[Flag | OneOf, ...] = (
+    _RUN,
+    OneOf(
+        (
+            Flag(
+                "--pref",
+                "preference: non-negative weights, one per objective, e.g. 0.3,0.7 (scaled to "
+                "sum to 1)",
+                metavar="W",
+            ),
+            Flag(
+                "--along-front",
+                "play K preferences spread over the simplex, one after another",
+                type=int,
+                metavar="K",
+            ),
+        )
+    ),
+    Flag("--episodes", "episodes per preference (default 3)", default=3, type=int),
+    Flag("--seed", "episode e is reset with seed + e (default 0)", default=0, type=int),
+    path_flag("--video", "record to an .mp4 or .gif", metavar="OUT.mp4"),
+    Flag(
+        "--size",
+        "frame size (default 480x480 for envs that take width/height, like momba's; other "
+        "envs' frames keep their own size, or are scaled to --size)",
+        type=_size,
+        metavar="WxH",
+    ),
+    Flag("--max-steps", "cut episodes after N steps", type=int),
+    _STEP,
+)
+
+#: The arguments of ``momba export``.
+EXPORT_FLAGS: tuple[Flag, ...] = (
+    _RUN,
+    out_flag(
+        "the ONNX file to write (its policy card FILE.json beside it)", "FILE.onnx", required=True
+    ),
+    Flag("--samples", "random inputs checked (1000)", default=1000, type=int),
+    _STEP,
+)
 
 
 def add_parsers(sub) -> None:
     """Register ``pick``, ``play`` and ``export`` on ``sub`` (from ``add_subparsers``)."""
-    p = sub.add_parser(
+    command(
+        sub,
         "pick",
-        help="choose a point of a run's last evaluated front",
-        description="Choose one point of the run's last evaluated front, by the weights of a "
-        "linear utility (the point maximising w.J) or by maximising one objective subject to "
-        "lower bounds on others, and print its preference and mean +- std vector return. "
-        "The choice is made among the evaluated points only (the training's evaluation "
-        "preferences, or a `momba evaluate` re-evaluation with --from); nothing is re-run, "
-        "and each point's returns are means over a few evaluation episodes (the run's "
-        "eval_episodes, 5 by default), so close scores may swap on a re-run. "
-        "Objectives are named as in the task (e.g. forward, energy) or by index.",
+        "choose a point of a run's last evaluated front",
+        "Choose one point of the run's last evaluated front, by the weights of a linear "
+        "utility (the point maximising w.J) or by maximising one objective subject to lower "
+        "bounds on others, and print its preference and mean +- std vector return. The choice "
+        "is made among the evaluated points only (the training's evaluation preferences, or a "
+        "`momba evaluate` re-evaluation with --from); nothing is re-run, and each point's "
+        "returns are means over a few evaluation episodes (the run's eval_episodes, 5 by "
+        "default), so close scores may swap on a re-run. Objectives are named as in the task "
+        "(e.g. forward, energy) or by index.",
+        PICK_FLAGS,
     )
-    p.add_argument("run_dir", type=Path, metavar="RUN", help=_RUN_HELP)
-    rule = p.add_mutually_exclusive_group(required=True)
-    rule.add_argument(
-        "--weights",
-        metavar="W",
-        help="non-negative utility weights, one per objective, e.g. 0.3,0.7 (scaled to sum to 1)",
-    )
-    rule.add_argument("--maximize", metavar="OBJ", help="objective to maximise (name or index)")
-    p.add_argument(
-        "--at-least",
-        action="append",
-        default=[],
-        metavar="OBJ=VALUE",
-        help="lower bound on an objective's mean return (with --maximize; repeatable)",
-    )
-    p.add_argument(
-        "--from",
-        dest="source",
-        type=Path,
-        default=None,
-        metavar="FILE.npz",
-        help="pick from this evaluation instead of the last training evaluation, e.g. a "
-        "re-evaluation evaluations/step_<N>-p<P>-e<E>-s<S>.npz written by momba evaluate "
-        "(relative to RUN)",
-    )
-    p.add_argument("--json", action="store_true", help="print the choice as JSON")
-    p.add_argument("--html", type=Path, metavar="OUT.html", help="write the interactive front")
-
-    p = sub.add_parser(
+    command(
+        sub,
         "play",
-        help="run a trained policy for a preference; print returns, record a video",
-        description="Run the deterministic policy of RUN conditioned on a preference and "
-        "print each episode's vector return; --video records the episodes offscreen (MP4, or "
-        "GIF for a .gif path or without imageio-ffmpeg).",
+        "run a trained policy for a preference; print returns, record a video",
+        "Run the deterministic policy of RUN conditioned on a preference and print each "
+        "episode's vector return; --video records the episodes offscreen (MP4, or GIF for a "
+        ".gif path or without imageio-ffmpeg).",
+        PLAY_FLAGS,
     )
-    p.add_argument("run_dir", type=Path, metavar="RUN", help=_RUN_HELP)
-    which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument(
-        "--pref",
-        metavar="W",
-        help="preference: non-negative weights, one per objective, e.g. 0.3,0.7 (scaled to "
-        "sum to 1)",
-    )
-    which.add_argument(
-        "--along-front",
-        type=int,
-        metavar="K",
-        help="play K preferences spread over the simplex, one after another",
-    )
-    p.add_argument("--episodes", type=int, default=3, help="episodes per preference (default 3)")
-    p.add_argument(
-        "--seed", type=int, default=0, help="episode e is reset with seed + e (default 0)"
-    )
-    p.add_argument("--video", type=Path, metavar="OUT.mp4", help="record to an .mp4 or .gif")
-    p.add_argument(
-        "--size",
-        type=_size,
-        default=None,
-        metavar="WxH",
-        help="frame size (default 480x480 for envs that take width/height, like momba's; "
-        "other envs' frames keep their own size, or are scaled to --size)",
-    )
-    p.add_argument("--max-steps", type=int, default=None, help="cut episodes after N steps")
-    p.add_argument("--step", type=int, default=None, help="checkpoint step (default latest)")
-
-    p = sub.add_parser(
+    command(
+        sub,
         "export",
-        help="write a run's deterministic policy as an ONNX model",
-        description="Export the deterministic actor (observation normalisation, actor, tanh, "
-        "rescaling to the action bounds) to ONNX: inputs obs (B, obs_dim) and preference "
-        "(B, d) float32, output action (B, |A|). The file is checked against Policy.act in "
-        "onnxruntime on random inputs.",
+        "write a run's deterministic policy as an ONNX model",
+        "Export the deterministic actor (observation normalisation, actor, tanh, rescaling to "
+        "the action bounds) to ONNX: inputs obs (B, obs_dim) and preference (B, d) float32, "
+        "output action (B, |A|). The file is checked against Policy.act in onnxruntime on "
+        "random inputs.",
+        EXPORT_FLAGS,
     )
-    p.add_argument("run_dir", type=Path, metavar="RUN", help=_RUN_HELP)
-    p.add_argument(
-        "--out",
-        type=Path,
-        required=True,
-        metavar="FILE.onnx",
-        help="the ONNX file to write (its policy card FILE.json beside it)",
-    )
-    p.add_argument("--samples", type=int, default=1000, help="random inputs checked (1000)")
-    p.add_argument("--step", type=int, default=None, help="checkpoint step (default latest)")
 
 
 def _run_objectives(run_dir: Path) -> tuple[str, tuple[str, ...], int]:

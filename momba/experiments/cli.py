@@ -10,61 +10,60 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
+
+from momba.cli_args import NO_PROGRESS, Flag, command, path_flag
+
+#: The arguments of ``momba sweep``.
+SWEEP_FLAGS: tuple[Flag, ...] = (
+    path_flag("sweep_file", "the sweep file", metavar="SWEEP.yaml"),
+    path_flag(
+        "--root",
+        "results root (default runs/<name>, or runs/<name>-<scale> with --scale)",
+        metavar="DIR",
+    ),
+    Flag(
+        "--scale",
+        "a smaller setting of the file, e.g. cpu (default: the full sweep)",
+        metavar="NAME",
+    ),
+    Flag(
+        "--address",
+        "join this Ray cluster (e.g. auto or HOST:6379; default: a local Ray instance)",
+        metavar="ADDR",
+    ),
+    Flag(
+        "--max-concurrent",
+        "at most N trials at once (default: as many as the Ray resources allow)",
+        type=int,
+        metavar="N",
+    ),
+    Flag(
+        "--only",
+        "run only the trials of these variants (comma-separated labels, e.g. "
+        "momba-fast,capql-mb); the same command without --only later runs the rest",
+        metavar="LABELS",
+    ),
+    Flag("--dry-run", "print the trials and their state; run nothing", action="store_true"),
+    Flag(
+        "--no-compile-cache",
+        "do not share a JAX compilation cache under ROOT/.jax_cache",
+        action="store_true",
+    ),
+    NO_PROGRESS,
+)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Add ``sweep`` to the ``momba`` command's subparsers (its handler is :func:`run`)."""
-    p = subparsers.add_parser(
+    p = command(
+        subparsers,
         "sweep",
-        help="run a sweep file (envs x variants x seeds) on Ray, resumably",
-        description="Expand a sweep file into trials and run them as Ray tasks. Finished "
-        "trials are skipped and interrupted ones resumed from their checkpoints, so running "
-        "the same command again continues a sweep. The paper's sweeps are in sweeps/.",
+        "run a sweep file (envs x variants x seeds) on Ray, resumably",
+        "Expand a sweep file into trials and run them as Ray tasks. Finished trials are "
+        "skipped and interrupted ones resumed from their checkpoints, so running the same "
+        "command again continues a sweep. The paper's sweeps are in sweeps/.",
+        SWEEP_FLAGS,
     )
-    p.add_argument("sweep_file", type=Path, metavar="SWEEP.yaml", help="the sweep file")
-    p.add_argument(
-        "--root",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help="results root (default runs/<name>, or runs/<name>-<scale> with --scale)",
-    )
-    p.add_argument(
-        "--scale",
-        default=None,
-        metavar="NAME",
-        help="a smaller setting of the file, e.g. cpu (default: the full sweep)",
-    )
-    p.add_argument(
-        "--address",
-        default=None,
-        metavar="ADDR",
-        help="join this Ray cluster (e.g. auto or HOST:6379; default: a local Ray instance)",
-    )
-    p.add_argument(
-        "--max-concurrent",
-        type=int,
-        default=None,
-        metavar="N",
-        help="at most N trials at once (default: as many as the Ray resources allow)",
-    )
-    p.add_argument(
-        "--only",
-        default=None,
-        metavar="LABELS",
-        help="run only the trials of these variants (comma-separated labels, e.g. "
-        "momba-fast,capql-mb); the same command without --only later runs the rest",
-    )
-    p.add_argument(
-        "--dry-run", action="store_true", help="print the trials and their state; run nothing"
-    )
-    p.add_argument(
-        "--no-compile-cache",
-        action="store_true",
-        help="do not share a JAX compilation cache under ROOT/.jax_cache",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)
 
 

@@ -11,10 +11,44 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
+from momba.cli_args import Flag, command, out_flag, path_flag
 from momba.report import X_AXES
 from momba.report.stats import DEFAULT_REPS, DEFAULT_SEED
+
+#: The arguments of ``momba report``.
+REPORT_FLAGS: tuple[Flag, ...] = (
+    path_flag("root", "folder searched for runs", metavar="RESULTS_ROOT"),
+    out_flag(
+        "report folder (default RESULTS_ROOT/report); an earlier report there is replaced",
+        "REPORT_DIR",
+    ),
+    Flag(
+        "--reference",
+        "variant whose mean final score normalises each task (default %(default)s)",
+        default="momba",
+        metavar="LABEL",
+    ),
+    Flag(
+        "--reps",
+        "bootstrap replications per interval (default %(default)s)",
+        default=DEFAULT_REPS,
+        type=int,
+    ),
+    Flag("--seed", "bootstrap seed (default %(default)s)", default=DEFAULT_SEED, type=int),
+    Flag(
+        "--x",
+        "what the training curves are drawn against: environment steps, or train_s, the "
+        "cumulative training seconds, evaluations excluded (default %(default)s)",
+        default="step",
+        choices=X_AXES,
+    ),
+    Flag(
+        "--include-incomplete",
+        "use unfinished runs too, at the last step all seeds of a group reached",
+        action="store_true",
+    ),
+)
 
 
 def add_parser(subparsers) -> None:
@@ -23,51 +57,14 @@ def add_parser(subparsers) -> None:
     Args:
         subparsers: the object ``argparse.ArgumentParser.add_subparsers`` returned.
     """
-    p = subparsers.add_parser(
+    command(
+        subparsers,
         "report",
-        help="tables and figures from finished run folders (nothing is re-run)",
-        description="Read every run folder under RESULTS_ROOT and write a Markdown report "
-        "with per-task and aggregate IQMs (95% stratified-bootstrap CIs, rliable), training "
-        "curves, Pareto fronts, the normalisation ablation (Shapley values) and the "
-        "critic-size study.",
-    )
-    p.add_argument("root", type=Path, metavar="RESULTS_ROOT", help="folder searched for runs")
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        metavar="REPORT_DIR",
-        help="report folder (default RESULTS_ROOT/report); an earlier report there is replaced",
-    )
-    p.add_argument(
-        "--reference",
-        default="momba",
-        metavar="LABEL",
-        help="variant whose mean final score normalises each task (default %(default)s)",
-    )
-    p.add_argument(
-        "--reps",
-        type=int,
-        default=DEFAULT_REPS,
-        help="bootstrap replications per interval (default %(default)s)",
-    )
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=DEFAULT_SEED,
-        help="bootstrap seed (default %(default)s)",
-    )
-    p.add_argument(
-        "--x",
-        choices=X_AXES,
-        default="step",
-        help="what the training curves are drawn against: environment steps, or train_s, "
-        "the cumulative training seconds, evaluations excluded (default %(default)s)",
-    )
-    p.add_argument(
-        "--include-incomplete",
-        action="store_true",
-        help="use unfinished runs too, at the last step all seeds of a group reached",
+        "tables and figures from finished run folders (nothing is re-run)",
+        "Read every run folder under RESULTS_ROOT and write a Markdown report with per-task "
+        "and aggregate IQMs (95% stratified-bootstrap CIs, rliable), training curves, Pareto "
+        "fronts, the normalisation ablation (Shapley values) and the critic-size study.",
+        REPORT_FLAGS,
     )
 
 

@@ -1,0 +1,207 @@
+"""``momba train``'s flags are one table: the parser, the demo, the flag names and --resume.
+
+Also the argument rows every subcommand is declared with (:mod:`momba.cli_args`) and
+``Config.validate`` on the path of ``momba train``: one error for one bad value, however
+often a config is validated. Nothing here trains or builds an env.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+from pathlib import Path
+
+import pytest
+
+from momba.cli import (
+    DEMO,
+    EVALUATE_FLAGS,
+    FLAGS,
+    TRAIN_FLAGS,
+    TrainFlag,
+    build_config,
+    flag_error,
+    main,
+    parser,
+)
+from momba.cli_args import NO_PROGRESS, Flag, OneOf, command
+from momba.config import Config, EnvKwargs, preset
+
+#: A value other than the default for each training flag (every TrainFlag row needs one).
+CHANGED = {
+    "--env": "momba/Hopper-v4",
+    "--steps": "3001",
+    "--seed": "7",
+    "--seeds": "0-1",
+    "--algo": "gpi-ls",
+    "--out": "elsewhere",
+    "--eval-every": "1501",
+    "--eval-prefs": "101",
+    "--eval-episodes": "6",
+    "--checkpoint-every": "1001",
+    "--preset": "capql",
+    "--set": "utd=2",
+}
+
+TRAINING = [f for f in TRAIN_FLAGS if isinstance(f, TrainFlag)]
+
+
+def _help(capsys, *argv: str) -> str:
+    with pytest.raises(SystemExit) as info:
+        parser().parse_args([*argv, "--help"])
+    assert info.value.code == 0
+    return capsys.readouterr().out
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+# ----------------------------------------------------------------- table -> parser
+def test_every_table_row_is_a_train_option_with_the_tables_default(capsys):
+    args = parser().parse_args(["train"])
+    for flag in TRAIN_FLAGS:
+        default = False if flag.action == "store_true" else flag.default
+        assert getattr(args, flag.attribute) == default, flag.name
+    usage = _help(capsys, "train").split("\n\n")[0]
+    assert set(re.findall(r"\[(--[a-z-]+)", usage)) == {f.name for f in TRAIN_FLAGS}
+
+
+def test_given_train_flags_reach_their_attributes():
+    argv = ["train"]
+    for name, value in CHANGED.items():
+        argv += [name, value]
+    args = parser().parse_args([*argv, "--no-progress"])
+    assert args.env_id == "momba/Hopper-v4" and args.steps == 3001 and args.seed == 7
+    assert args.seeds == [0, 1] and args.out == Path("elsewhere") and args.overrides == ["utd=2"]
+    assert (args.eval_every, args.eval_prefs, args.eval_episodes) == (1501, 101, 6)
+    assert args.checkpoint_every == 1001 and args.preset == "capql" and args.no_progress
+
+
+def test_the_demo_is_the_field_flags_defaults_and_takes_the_rest_from_config():
+    fields = {f.field for f in TRAINING if f.field is not None}
+    assert set(DEMO) == set(FLAGS) == fields
+    assert all(FLAGS[f.field] == f.name for f in TRAINING if f.field is not None)
+    defaults = Config()
+    differs = {k for k in DEMO if DEMO[k] != getattr(defaults, k)}
+    assert differs == {"env_id", "steps", "eval_every", "checkpoint_every"}
+    config = build_config(parser().parse_args(["train"]))
+    assert {k: getattr(config, k) for k in DEMO} == DEMO
+    assert config.agent == preset("momba").agent
+
+
+def test_a_field_flag_without_a_default_takes_configs():
+    flag = TrainFlag("--eval-episodes", "episodes", type=int, field="eval_episodes")
+    assert flag.default == Config().eval_episodes and flag.attribute == "eval_episodes"
+    assert TrainFlag("--x", "x", default=9, field="steps").default == 9
+
+
+def test_evaluate_shares_the_evaluation_flags_of_train():
+    args = parser().parse_args(["evaluate", "RUN"])
+    assert args.run_dir == Path("RUN") and args.no_progress is False
+    assert (args.eval_prefs, args.eval_episodes, args.seed) == (100, 5, 0)
+    train = {f.name: f for f in TRAIN_FLAGS}
+    for flag in EVALUATE_FLAGS:
+        if flag.name in ("--eval-prefs", "--eval-episodes"):
+            assert flag.default == train[flag.name].default == getattr(Config(), flag.attribute)
+
+
+# ---------------------------------------------------------------------- --resume
+@pytest.mark.parametrize("flag", TRAINING, ids=lambda f: f.name)
+def test_a_resume_with_a_changed_training_flag_names_that_flag(flag, tmp_path, capsys):
+    run = tmp_path / "run"  # the flags are refused before the folder is looked at
+    assert main(["train", "--resume", str(run), flag.name, CHANGED[flag.name]]) == 2
+    err = _one_error_line(capsys)
+    assert err.startswith(f"momba: error: {flag.name} cannot be used with --resume {run}")
+    assert "allowed with --resume: --no-progress, --tensorboard" in err
+
+
+def test_every_training_flag_has_a_changed_value_in_this_test():
+    assert set(CHANGED) == {f.name for f in TRAINING}
+
+
+def test_a_resume_names_every_changed_flag_in_help_order(tmp_path, capsys):
+    run = tmp_path / "run"
+    argv = ["--set", "utd=2", "--steps", "5", "--env", "momba/Hopper-v4"]
+    assert main(["train", "--resume", str(run), *argv]) == 2
+    assert f"error: --env, --steps, --set cannot be used with --resume {run}," in (
+        _one_error_line(capsys)
+    )
+
+
+def test_resume_takes_the_run_controls_and_flags_left_at_their_defaults(tmp_path, capsys):
+    run = tmp_path / "missing"
+    assert main(["train", "--resume", str(run), "--no-progress", "--seed", "0"]) == 2
+    assert _one_error_line(capsys) == (
+        f"momba: error: --resume {run} does not exist; allowed: a momba run folder"
+    )
+
+
+# ------------------------------------------------------------------ validate once
+def test_a_bad_flag_value_is_one_error_naming_the_flag(capsys):
+    assert main(["train", "--eval-every", "0", "--no-progress"]) == 2
+    assert _one_error_line(capsys) == (
+        "momba: error: --eval-every 0 is invalid; allowed: an integer > 0"
+    )
+    assert main(["train", "--set", "eval_every=0", "--no-progress"]) == 2
+    assert (
+        _one_error_line(capsys) == "momba: error: eval_every=0 is invalid; allowed: an integer > 0"
+    )
+    assert flag_error("checkpoint_every=0 is invalid") == "--checkpoint-every 0 is invalid"
+
+
+def test_validate_is_idempotent_and_an_invalid_config_fails_every_time():
+    config = Config(steps=10)
+    assert config.validate() is config and config.validate() is config
+    assert Config(steps=10).validate() == config  # an equal config, remembered: still itself
+    bad = dataclasses.replace(config, steps=0)
+    for _ in range(3):
+        with pytest.raises(ValueError, match=r"^steps=0 is invalid; allowed: an integer > 0$"):
+            bad.validate()
+    with pytest.raises(ValueError, match="algo='nope' is unknown"):
+        dataclasses.replace(config, algo="nope").validate()
+
+
+def test_validate_checks_a_config_that_cannot_be_hashed():
+    plain = Config(env_kwargs={"width": 8})  # type: ignore[arg-type] (a plain dict, as a user may)
+    assert plain.validate() is plain
+    with pytest.raises(ValueError, match="^seed=-1 is invalid"):
+        Config(env_kwargs={"width": 8}, seed=-1).validate()  # type: ignore[arg-type]
+    assert Config(env_kwargs=EnvKwargs(width=8)).validate().env_kwargs == {"width": 8}
+
+
+# ------------------------------------------------------------------ argument rows
+def _toy() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="toy", exit_on_error=False)
+    sub = top.add_subparsers(dest="command", required=True)
+    command(
+        sub,
+        "go",
+        "go somewhere",
+        "Go somewhere.",
+        (
+            Flag("where", "the place", type=Path),
+            OneOf((Flag("--fast", "fast", action="store_true"), Flag("--by", "by", metavar="X"))),
+            Flag("--times", "how often (default %(default)s)", default=2, type=int),
+            Flag("--tag", "repeatable", default=[], action="append", dest="tags"),
+            NO_PROGRESS,
+        ),
+    )
+    return top
+
+
+def test_flag_rows_make_the_arguments_they_declare():
+    args = _toy().parse_args(["go", "home", "--by", "bus", "--tag", "a", "--tag", "b"])
+    assert args.where == Path("home") and args.by == "bus" and args.fast is False
+    assert args.times == 2 and args.tags == ["a", "b"] and args.no_progress is False
+    assert _toy().parse_args(["go", "x", "--fast"]).tags == []  # the default list is not shared
+
+
+def test_one_of_requires_exactly_one(capsys):
+    for argv in (["go", "x"], ["go", "x", "--fast", "--by", "bus"]):
+        with pytest.raises((SystemExit, argparse.ArgumentError)):
+            _toy().parse_args(argv)
+    capsys.readouterr()

@@ -10,6 +10,7 @@ A config round-trips through JSON (:meth:`Config.to_dict`, :func:`from_dict`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import types
 import typing
@@ -204,7 +205,29 @@ class Config:
         return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
 
     def validate(self) -> Config:
-        """Check value ranges; raise a one-line ``ValueError`` naming the bad field."""
+        """Check value ranges; raise a one-line ``ValueError`` naming the bad field.
+
+        Idempotent, and cheap to repeat: the checks depend on the field values alone (and
+        the algorithm registry), so a config equal to one that passed recently is not
+        checked again, only its ``algo`` looked up. Every entry point may therefore validate
+        what it is given (``momba train``'s :func:`momba.cli.build_config`,
+        :func:`momba.training.loop.train_seeds`, :class:`momba.training.loop.Trainer`, the
+        baselines) while the checks run once per config.
+
+        Returns:
+            ``self``.
+        """
+        try:
+            hash(self)
+        except TypeError:  # a field that cannot be hashed (a plain dict as env_kwargs)
+            self._check()
+        else:
+            _check_once(self)
+        algorithm(self.algo)  # remembered configs too: the registry is looked up every time
+        return self
+
+    def _check(self) -> None:
+        """The checks of :meth:`validate`, in the order their errors take precedence."""
         positive = {
             "steps": self.steps,
             "buffer_size": self.buffer_size,
@@ -250,7 +273,10 @@ class Config:
                 f"eval_prefs={self.eval_prefs} is invalid; allowed: an integer >= 2 (and >= the "
                 "env's number of objectives)"
             )
-        return self
+
+
+#: :meth:`Config._check` remembering the configs that passed (errors are raised every time).
+_check_once = functools.lru_cache(maxsize=64)(Config._check)
 
 
 def _field_types(cls: type) -> dict[str, Any]:

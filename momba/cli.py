@@ -4,6 +4,8 @@ Bare ``momba train`` runs the embedded demo (:data:`DEMO`): a few thousand
 steps of the paper's agent on ``momba/Walker2d-v4`` that finish in about 4 minutes
 on a quiet 2-core CPU (up to 15 on a busy one) and leave a run folder with a front
 to look at. Every flag overrides one field; ``--set KEY=VALUE`` reaches any config field.
+The train flags are one table, :data:`TRAIN_FLAGS`: the parser, :data:`DEMO`, :data:`FLAGS`
+and :func:`check_resume` are made from it.
 """
 
 from __future__ import annotations

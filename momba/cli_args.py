@@ -24,7 +24,8 @@ class Flag:
     Attributes:
         name: ``--long-name`` for an option, a bare name for a positional argument.
         help: the ``--help`` text (``%(default)s`` is replaced by the default).
-        default: the value when the option is not given (ignored for a positional).
+        default: the value when the option is not given; ``None``: argparse's own (``None``,
+            or ``False`` for ``store_true``). Ignored for a positional.
         type: converts the text given (argparse's ``type``), e.g. ``int`` or ``Path``.
         dest: the attribute of the parsed namespace; ``None``: argparse's, from ``name``.
         metavar: the value's name in ``--help``; ``None``: argparse's.
@@ -50,7 +51,7 @@ class Flag:
         """The attribute of the parsed namespace that holds this argument's value."""
         return self.dest or self.name.lstrip("-").replace("-", "_")
 
-    def add(self, parser: argparse.ArgumentParser | argparse._ActionsContainer) -> None:
+    def add(self, parser: argparse._ActionsContainer) -> None:
         """Add this argument to ``parser`` (or to one of its argument groups)."""
         given = {
             "type": self.type,

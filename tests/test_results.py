@@ -62,3 +62,16 @@ def test_the_docs_tables_are_what_the_committed_results_give():
     got = marked(DOC, COMMAND)
     want = per_step_section(LEARNING, "capql-mb")
     assert got == want, f"docs/results.md is stale: run `{COMMAND} --splice docs/results.md`"
+
+
+def test_splice_rewrites_only_its_section(tmp_path):
+    from momba.report.splice import markers, splice
+
+    doc = tmp_path / "doc.md"
+    begin, end = markers("cmd")
+    doc.write_text(f"# Title\n\nkeep\n{begin}\nold\n{end}\nafter\n")
+    assert splice(doc, "cmd", ["new 1", "new 2\nnew 3"])
+    assert doc.read_text() == f"# Title\n\nkeep\n{begin}\nnew 1\nnew 2\nnew 3\n{end}\nafter\n"
+    assert not splice(doc, "cmd", ["new 1", "new 2", "new 3"])  # unchanged: not rewritten
+    with pytest.raises(ValueError, match=r"must hold the line '<!-- begin: other -->' once"):
+        splice(doc, "other", [])

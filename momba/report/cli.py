@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from momba.cli_args import Flag, command, out_flag, path_flag
 from momba.report import X_AXES
@@ -48,6 +49,14 @@ REPORT_FLAGS: tuple[Flag, ...] = (
         "use unfinished runs too, at the last step all seeds of a group reached",
         action="store_true",
     ),
+    Flag(
+        "--splice",
+        "also rewrite the per-step tables inside this Markdown file, between its lines "
+        "'<!-- begin: momba report RESULTS_ROOT --reference LABEL -->' and '<!-- end: ... -->' "
+        "(finished runs only; docs/results.md)",
+        type=Path,
+        metavar="DOC",
+    ),
 )
 
 
@@ -80,6 +89,15 @@ def run(args: argparse.Namespace) -> int:
 
     out = args.out if args.out is not None else args.root / "report"
     check_writable(out, "--out", directory=True)  # before any run is read or figure drawn
+    if args.splice is not None:
+        from momba.report.splice import marked
+
+        if args.include_incomplete:
+            raise ValueError(
+                "--splice with --include-incomplete is invalid; allowed: --splice alone "
+                "(a document holds finished runs only)"
+            )
+        marked(args.splice, _splice_command(args))  # its markers, before the work
     page = write_report(
         args.root,
         out,
@@ -90,7 +108,18 @@ def run(args: argparse.Namespace) -> int:
         x=args.x,
     )
     print(page)
+    if args.splice is not None:
+        from momba.report.splice import per_step_section, splice
+
+        section = per_step_section(args.root, args.reference)
+        changed = splice(args.splice, _splice_command(args), section)
+        print(f"{args.splice}: {'updated' if changed else 'already up to date'}")
     return 0
+
+
+def _splice_command(args: argparse.Namespace) -> str:
+    """The command a document's markers name: ``momba report ROOT --reference LABEL``."""
+    return f"momba report {args.root} --reference {args.reference}"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import re
 import warnings
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +28,10 @@ from momba.evaluation.evaluator import FrontEvaluation
 #: Algorithms whose run folders hold a policy :func:`load_policy` can load (the registry's
 #: entries with a ``load``).
 LOADABLE_ALGOS: tuple[str, ...] = tuple(a.name for a in ALGORITHMS.values() if a.can("load"))
+
+#: The fields of :class:`momba.agent.AgentState` a :class:`Policy` holds (the others stay on
+#: disk): what :meth:`momba.agent.Agent.act` and :meth:`~momba.agent.Agent.sample` read.
+POLICY_LEAVES = ("actor", "obs_stats")
 
 #: Largest ``|sum(preference) - 1|`` :meth:`Policy.act` accepts (float32 inputs sum
 #: to 1 only up to rounding).
@@ -124,40 +126,23 @@ def read_front(
         path = Path(file)
         if not path.is_absolute() and (folder.path / path).is_file():
             path = folder.path / path
-        found = sorted(p.name for p in folder.evaluations_dir.glob("step_*.npz"))
-        match = re.match(r"step_(\d+)", path.name)
-        if not path.is_file() or match is None:
+        step = folder.step_of(path)
+        if not path.is_file() or step is None:
+            found = [p.name for p in folder.evaluation_paths()]
             allowed = ", ".join(f"evaluations/{n}" for n in found) or "none (run momba evaluate)"
             raise ValueError(
                 f"--from {file} is not an evaluation of {folder.path}; allowed: {allowed}"
             )
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                a = {k: data[k] for k in data.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-            raise ValueError(f"--from {file} is damaged ({e})") from None
-        step = int(match.group(1))
+        arrays = folder.read_evaluation(path)  # a damaged file: a one-line error naming it
     else:
         steps = folder.front_steps()
         if not steps:
             raise ValueError(f"{folder.path} holds no evaluated front (no fronts/step_*.npz)")
-        a = folder.read_front(steps[-1])  # a damaged file: a one-line error naming it
+        arrays = folder.read_front(steps[-1])  # a damaged file: a one-line error naming it
         step = steps[-1]
-    returns = np.asarray(a["returns"], np.float64)
-    n, d = returns.shape
-    episodes = np.asarray(a.get("episode_returns", returns[:, None, :]), np.float64)
-    lengths = np.asarray(a.get("episode_lengths", np.zeros(episodes.shape[:2], np.int64)))
-    return Front(
-        preferences=np.asarray(a["preferences"], np.float64),
-        returns=returns,
-        episode_returns=episodes,
-        episode_lengths=lengths,
-        discounted_returns=a.get("discounted_returns"),
-        gamma=float(a["gamma"]) if "gamma" in a else None,
-        seed=int(a["seed"]) if "seed" in a else 0,
-        step=step,
-        objectives=tuple(objectives) if objectives else tuple(f"obj{i}" for i in range(d)),
-    )
+    d = np.shape(arrays["returns"])[-1] if "returns" in arrays else 0  # else from_arrays says
+    names = tuple(objectives) if objectives else tuple(f"obj{i}" for i in range(d))
+    return Front.from_arrays(arrays, step=step, objectives=names)
 
 
 class Policy:
@@ -362,18 +347,12 @@ class FixedPreferencePolicy:
 
 @functools.lru_cache(maxsize=16)
 def _functions(agent) -> dict[str, Any]:
-    """The jitted ``act`` of :func:`momba.agent.compiled` and a sampling twin."""
+    """The jitted ``act`` of :func:`momba.agent.compiled` and :meth:`~momba.agent.Agent.sample`."""
     import jax
 
     from momba.agent import compiled
 
-    def sample(state, key, obs, pref):
-        key, sub = jax.random.split(key)
-        x = agent._norm_obs(state.obs_stats, obs)
-        unit, _ = agent._policy(state.actor, x, pref, sub)
-        return key, agent._to_env(unit)
-
-    return {"act": compiled(agent)["act"], "sample": jax.jit(sample)}
+    return {"act": compiled(agent)["act"], "sample": jax.jit(agent.sample)}
 
 
 def _seed_runs_hint(path: Path) -> str:
@@ -405,16 +384,10 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
     """
     import jax
 
-    from momba.agent.agent import AgentState
     from momba.config import from_dict
     from momba.envs import make_env
     from momba.envs.interface import INTERFACE_KEY, EnvInterface, env_interface
-    from momba.training.checkpoint import (
-        CheckpointError,
-        flatten_state,
-        read_checkpoint_meta,
-        unflatten_state,
-    )
+    from momba.training.checkpoint import CheckpointMeta, restore
     from momba.training.loop import build_agent
     from momba.training.run_folder import RunFolder
 
@@ -431,8 +404,7 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
     entry = algorithm(config.algo)
     if not entry.can("load"):
         entry.refuse("load", path)
-    meta = read_checkpoint_meta(folder.checkpoint_path)
-    kept = int(meta["step"])
+    kept = CheckpointMeta.read(folder.checkpoint_path).step  # cheap: before the agent is built
     if step is not None and int(step) != kept:
         raise ValueError(
             f"step={step} is invalid; allowed: {kept} (a run folder keeps only its latest "
@@ -449,15 +421,5 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
             env.close()
     agent = build_agent(config, interface)
     shapes = jax.eval_shape(agent.init, 0)  # no parameters are computed
-    empty = {f.name: None for f in dataclasses.fields(AgentState)}
-    template = AgentState(**{**empty, "actor": shapes.actor, "obs_stats": shapes.obs_stats})
-    template = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), template)
-    keys = list(flatten_state(template))
-    where = str(folder.checkpoint_path)
-    try:
-        with np.load(folder.checkpoint_path, allow_pickle=False) as data:  # reads members lazily
-            arrays = {k: data[k] for k in keys if k in data.files}
-    except (OSError, ValueError) as e:
-        raise CheckpointError(f"checkpoint {where} is unreadable ({e})") from None
-    state = unflatten_state(template, arrays, where)
+    state, _ = restore(folder.path, shapes, leaves=POLICY_LEAVES)
     return Policy(path, config, agent, state, kept, interface)

@@ -1,8 +1,10 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
 from momba.envs import make_batched_env, make_env
-from momba.evaluation import equally_spaced_preferences, evaluate_front
+from momba.evaluation import FrontEvaluation, equally_spaced_preferences, evaluate_front
 
 
 def preference_policy(obs, prefs):
@@ -100,3 +102,40 @@ def test_evaluator_bad_input(kwargs, fragment):
     with pytest.raises(ValueError) as info:
         evaluate_front("momba/Swimmer-v4", preference_policy, **kwargs)
     assert fragment in str(info.value) and "\n" not in str(info.value)
+
+
+def _fields(front: FrontEvaluation) -> dict:
+    return {f.name: getattr(front, f.name) for f in dataclasses.fields(front)}
+
+
+@pytest.mark.parametrize("gamma", [None, 0.99])
+def test_from_arrays_is_the_exact_inverse_of_to_arrays(tmp_path, gamma):
+    prefs = equally_spaced_preferences(2, 3)
+    front = evaluate_front(
+        "momba/Swimmer-v4", preference_policy, prefs, episodes=2, seed=5, gamma=gamma
+    )
+    np.savez(tmp_path / "front.npz", **front.to_arrays())
+    with np.load(tmp_path / "front.npz") as data:
+        stored = {k: data[k] for k in data.files}
+    for arrays in (front.to_arrays(), stored):  # in memory and through a file
+        again = FrontEvaluation.from_arrays(arrays)
+        for name, value in _fields(front).items():
+            got = getattr(again, name)
+            if isinstance(value, np.ndarray):
+                assert got.dtype == value.dtype and got.shape == value.shape, name
+                np.testing.assert_array_equal(got, value)
+            else:
+                assert got == value and type(got) is type(value), name
+        assert again.to_arrays().keys() == arrays.keys()
+        assert again.metrics() == front.metrics()
+    # gamma without discounted returns round-trips too; keys stored beside it are ignored
+    odd = FrontEvaluation(prefs, front.returns, front.episode_returns, front.episode_lengths)
+    odd = dataclasses.replace(odd, gamma=0.5, seed=3)
+    again = FrontEvaluation.from_arrays({**odd.to_arrays(), "eum_preferences": prefs})
+    assert (again.gamma, again.seed, again.discounted_returns) == (0.5, 3, None)
+
+
+def test_from_arrays_names_a_missing_array():
+    arrays = {"preferences": np.eye(2), "returns": np.eye(2)}
+    with pytest.raises(ValueError, match="front arrays lack 'episode_returns'; allowed: "):
+        FrontEvaluation.from_arrays(arrays)

@@ -211,6 +211,10 @@ def test_the_checks_find_a_cycle_and_an_upward_import(tmp_path):
         "import momba.algorithms, momba.config",
         "import momba.baselines",
         "import momba.cli",
+        # the run-folder format and its users that must not pay for JAX (the sweep driver)
+        "import momba.training.run_folder",
+        "import momba.training.checkpoint",
+        "import momba.experiments.spec, momba.experiments.sweep",
     ],
 )
 def test_light_imports_load_neither_jax_nor_the_baselines_libraries(statement):

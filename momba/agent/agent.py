@@ -239,6 +239,28 @@ class Agent:
         )
         return self._to_env(jnp.tanh(mean))
 
+    def sample(
+        self, state: AgentState, key: jax.Array, obs: jax.Array, pref: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
+        """Stochastic action from the tanh-Gaussian policy in env bounds; statistics are frozen.
+
+        What :meth:`momba.policy.Policy.act` with ``deterministic=False`` runs: one draw per
+        row, from a key split off ``key``. Reads only ``state.actor`` and ``state.obs_stats``.
+
+        Args:
+            state: agent state.
+            key: PRNG key.
+            obs: ``(B, obs_dim)`` raw observations.
+            pref: ``(B, d)`` float32 preferences.
+
+        Returns:
+            ``(next key, (B, |A|) actions)``.
+        """
+        key, sub = jax.random.split(key)
+        x = self._norm_obs(state.obs_stats, obs)
+        unit, _ = self._policy(state.actor, x, pref, sub)
+        return key, self._to_env(unit)
+
     def explore_parts(
         self,
         actor: Params,

@@ -508,7 +508,7 @@ def train(run: BaselineRun) -> Trained:
         recorder.evaluate_population(dpmorl.num_timesteps, dpmorl.episodes, act, labels)
         if folder is not None:
             stats = {"step": dpmorl.num_timesteps, **dpmorl.normaliser.to_dict()}
-            atomic_write(folder.path / "normaliser.json", json.dumps(stats).encode())
+            atomic_write(folder.normaliser_path, json.dumps(stats).encode())
 
     if config.eval_at_start:
         evaluate()

@@ -45,10 +45,6 @@ from typing import Any
 
 import numpy as np
 
-#: File names in the run folder.
-UTILITIES_NPZ = "utilities.npz"
-UTILITIES_JSON = "utilities.json"
-
 #: Fraction of the uniform weight mixed into every linear utility's weight vector, so that
 #: every weight is > 0 and the linear utilities are strictly increasing too.
 LINEAR_MIX = 0.1
@@ -361,12 +357,13 @@ def save_utilities(
         info: extra JSON-ready facts stored under ``"generation"`` (settings, seed).
     """
     from momba.training.files import atomic_savez, atomic_write
+    from momba.training.run_folder import RunFolder
 
-    folder = Path(folder)
+    npz, record_path = RunFolder(folder).utilities_paths
     arrays = {
         f"u{i}_{name}": value for i, u in enumerate(utilities) for name, value in u.arrays.items()
     }
-    atomic_savez(folder / UTILITIES_NPZ, arrays)
+    atomic_savez(npz, arrays)
     record = {
         "generation": info or {},
         "utilities": [
@@ -379,7 +376,7 @@ def save_utilities(
             for i, u in enumerate(utilities)
         ],
     }
-    atomic_write(folder / UTILITIES_JSON, json.dumps(record, indent=2).encode())
+    atomic_write(record_path, json.dumps(record, indent=2).encode())
 
 
 def load_utilities(folder: str | Path) -> list[UtilityFunction]:
@@ -388,14 +385,16 @@ def load_utilities(folder: str | Path) -> list[UtilityFunction]:
     Raises:
         ValueError: one line, when ``folder`` holds no utility files.
     """
-    folder = Path(folder)
-    if not (folder / UTILITIES_JSON).is_file() or not (folder / UTILITIES_NPZ).is_file():
+    from momba.training.run_folder import RunFolder
+
+    npz, record_path = RunFolder(folder).utilities_paths
+    if not record_path.is_file() or not npz.is_file():
         raise ValueError(
             f"{folder} holds no DPMORL utility functions; allowed: a dpmorl run folder with "
-            f"{UTILITIES_JSON} and {UTILITIES_NPZ}"
+            f"{record_path.name} and {npz.name}"
         )
-    record = json.loads((folder / UTILITIES_JSON).read_text())
-    with np.load(folder / UTILITIES_NPZ) as data:
+    record = json.loads(record_path.read_text())
+    with np.load(npz) as data:
         arrays = {k: data[k] for k in data.files}
     out = []
     for entry in record["utilities"]:

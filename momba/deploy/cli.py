@@ -123,14 +123,14 @@ def add_parsers(sub) -> None:
 def _run_objectives(run_dir: Path) -> tuple[str, tuple[str, ...], int]:
     """``(env_id, objective names, d)`` of a run folder of any algo (no JAX)."""
     from momba.policy import objective_names, read_front
-    from momba.training.run_folder import RunFolder
+    from momba.training.run_folder import RunFolder, seed_run_folders
 
     folder = RunFolder(run_dir)
     if not run_dir.exists():
         folder.read_config()  # "does not exist", as momba evaluate says
     if not folder.config_path.is_file():
-        seeds = sorted(run_dir.glob("seed_*/config.json"))
-        hint = f" (it holds seed runs, e.g. {seeds[0].parent})" if seeds else ""
+        seeds = seed_run_folders(run_dir) if run_dir.is_dir() else []
+        hint = f" (it holds seed runs, e.g. {seeds[0]})" if seeds else ""
         raise ValueError(
             f"{run_dir} is not a momba run folder (no config.json); allowed: a folder written "
             f"by momba train{hint}"
@@ -142,20 +142,20 @@ def _run_objectives(run_dir: Path) -> tuple[str, tuple[str, ...], int]:
 
 def _step_notes(run_dir: Path, front_step: int, source: Path | None) -> list[str]:
     """Warnings for a front that is not of the checkpoint's step, and re-evaluations not used."""
-    from momba.training.checkpoint import read_checkpoint_meta
+    from momba.training.checkpoint import CheckpointMeta
     from momba.training.run_folder import RunFolder
 
     folder = RunFolder(run_dir)
     notes = []
     if folder.checkpoint_path.is_file():
-        kept = int(read_checkpoint_meta(folder.checkpoint_path).get("step", front_step))
+        kept = CheckpointMeta.read(folder.checkpoint_path).step
         if kept != front_step:
             notes.append(
                 f"momba: warning: the front is of step {front_step} but the checkpoint that "
                 f"play and export load is of step {kept}; re-evaluate it with `momba evaluate "
                 f"{run_dir}` and pick --from the file it writes"
             )
-    found = sorted(folder.evaluations_dir.glob("step_*.npz"))
+    found = folder.evaluation_paths()
     if source is None and found:
         notes.append(
             f"momba: note: {run_dir} holds {len(found)} re-evaluation(s); pick from one with "

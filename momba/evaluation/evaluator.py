@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -53,7 +53,11 @@ class FrontEvaluation:
         return front_metrics(self.returns, self.preferences, ref_point)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        """The fields as a dict of arrays, e.g. for ``np.savez``."""
+        """The fields as a dict of arrays, e.g. for ``np.savez``; :meth:`from_arrays` inverts it.
+
+        ``discounted_returns`` and ``gamma`` are left out when ``None``; ``seed`` and
+        ``gamma`` become 0-d arrays.
+        """
         out = {
             "preferences": self.preferences,
             "returns": self.returns,
@@ -63,8 +67,49 @@ class FrontEvaluation:
         }
         if self.discounted_returns is not None:
             out["discounted_returns"] = self.discounted_returns
+        if self.gamma is not None:
             out["gamma"] = np.asarray(self.gamma)
         return out
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray], **fields: Any) -> Self:
+        """The evaluation whose :meth:`to_arrays` is ``arrays``: its exact inverse.
+
+        The arrays are taken as they are (same values, shapes and dtypes); keys stored beside
+        them (e.g. a baseline's ``eum_preferences``) are ignored.
+
+        Args:
+            arrays: :meth:`to_arrays`'s dict, e.g. a stored front's ``.npz``
+                (:meth:`momba.training.run_folder.RunFolder.read_front`).
+            fields: the values of a subclass's own fields (e.g. :class:`momba.policy.Front`'s
+                ``step``).
+
+        Returns:
+            An instance of ``cls``.
+
+        Raises:
+            ValueError: one line naming the first missing key.
+        """
+        if missing := [k for k in _ARRAY_KEYS if k not in arrays]:
+            raise ValueError(
+                f"front arrays lack {missing[0]!r}; allowed: the arrays of "
+                f"FrontEvaluation.to_arrays ({', '.join(_ARRAY_KEYS)}, optionally "
+                "discounted_returns and gamma)"
+            )
+        return cls(
+            preferences=arrays["preferences"],
+            returns=arrays["returns"],
+            episode_returns=arrays["episode_returns"],
+            episode_lengths=arrays["episode_lengths"],
+            discounted_returns=arrays.get("discounted_returns"),
+            gamma=float(arrays["gamma"]) if "gamma" in arrays else None,
+            seed=int(arrays["seed"]),
+            **fields,
+        )
+
+
+#: The keys every :meth:`FrontEvaluation.to_arrays` holds.
+_ARRAY_KEYS = ("preferences", "returns", "episode_returns", "episode_lengths", "seed")
 
 
 def evaluate_front(

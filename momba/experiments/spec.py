@@ -48,6 +48,7 @@ import yaml
 
 from momba.algorithms import ALGOS, algorithm
 from momba.config import Config, override, parse_seeds, preset
+from momba.training.run_folder import seed_folder_name
 
 #: Keys of a sweep file.
 SWEEP_KEYS = (
@@ -199,8 +200,7 @@ def env_slug(env_id: str) -> str:
 
 def trial_id(label: str, env_id: str, seed: int) -> str:
     """The folder of a trial relative to the results root."""
-    # run_folder.seed_folder's layout, spelled here so that the driver never imports JAX
-    return f"{label}/{env_slug(env_id)}/seed_{seed}"
+    return f"{label}/{env_slug(env_id)}/{seed_folder_name(seed)}"
 
 
 def default_root(name: str, scale: str | None) -> Path:

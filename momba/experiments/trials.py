@@ -23,9 +23,11 @@ from typing import Any, Literal
 from momba.config import Config
 from momba.experiments.locks import trial_lock
 from momba.experiments.spec import Trial
+from momba.training.run_folder import SEED_PREFIX, RunFolder, config_difference
 
-# momba.training (and so JAX) is imported inside the functions that need it: the
-# driver and ``momba sweep --dry-run`` stay light, only the trials load JAX.
+# The training loop (and so JAX) is imported inside the functions that need it: the
+# driver and ``momba sweep --dry-run`` stay light, only the trials load JAX (the run-folder
+# format loads none).
 
 DiskState = Literal["new", "started", "finished", "diverged"]
 
@@ -58,8 +60,6 @@ def trial_state(trial: Trial) -> TrialState:
         ValueError: one line, when the folder holds a run of another config (the
             sweep file changed), foreign or damaged files, or an unreadable checkpoint.
     """
-    from momba.training.run_folder import RunFolder, config_difference
-
     folder = RunFolder(trial.folder)
     if folder.config_path.is_file():
         diff = config_difference(folder.read_config(), trial.config)
@@ -77,8 +77,6 @@ def trial_state(trial: Trial) -> TrialState:
 
 def final_metrics(folder: str | Path) -> dict[str, float]:
     """The last metrics row's ``step``, ``hv``, ``eum`` and ``wall_s`` (``{}`` before any)."""
-    from momba.training.run_folder import RunFolder
-
     rows = RunFolder(folder).read_metrics()
     if not rows:
         return {}
@@ -231,7 +229,7 @@ def task_id(trials: list[Trial]) -> str:
     if len(trials) == 1:
         return trials[0].id
     head = trials[0].id.rsplit("/", 1)[0]
-    return f"{head}/seed_" + ",".join(str(t.config.seed) for t in trials)
+    return f"{head}/{SEED_PREFIX}" + ",".join(str(t.config.seed) for t in trials)
 
 
 def _exit_with_parent(period: float = 0.1) -> None:

@@ -1,5 +1,19 @@
-"""Training: the loop, checkpoints and the run-folder format."""
+"""Training: the loop, checkpoints and the run-folder format.
 
-from momba.training.loop import TrainResult, load_agent, resume, train
+The training API is imported on first use, so that the run-folder format
+(:mod:`momba.training.run_folder`) and the checkpoints' meta records load no JAX.
+"""
 
-__all__ = ["TrainResult", "load_agent", "resume", "train"]
+from momba._lazy import lazy_attributes
+
+#: Public name -> the module that defines it (imported on first use).
+_LAZY = {
+    "TrainResult": "momba.training.result",
+    "load_agent": "momba.training.loop",
+    "resume": "momba.training.loop",
+    "train": "momba.training.loop",
+}
+
+__all__ = list(_LAZY)
+
+__getattr__ = lazy_attributes(__name__, _LAZY)

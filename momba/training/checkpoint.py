@@ -51,6 +51,10 @@ so the segments are read only on resume.
 Format 1 (the buffer's filled rows inside ``checkpoint.npz``, ``next_obs`` written out)
 is still read: resuming such a folder restores from it, and its first checkpoint writes
 the whole buffer as segments and replaces the old file (migration on resume).
+
+Importing this module loads no JAX (the run folder, the sweep driver and the report read
+checkpoints' meta records without it): the functions that need it (:func:`flatten_state`,
+:func:`unflatten_state`, :func:`restore`) import it when called.
 """
 
 from __future__ import annotations
@@ -59,11 +63,10 @@ import dataclasses
 import io
 import json
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import jax
 import numpy as np
 
 from momba.training.files import atomic_open, fsync_dir, make_dirs, remove_temporaries
@@ -99,17 +102,42 @@ class CheckpointError(ValueError):
 
 
 def _leaf_key(path) -> str:
+    import jax
+
     return "agent/" + jax.tree_util.keystr(path)
 
 
 def flatten_state(state: Any) -> dict[str, np.ndarray]:
     """Agent-state pytree → ``{"agent/<path>": array}``."""
+    import jax
+
     leaves = jax.tree_util.tree_flatten_with_path(state)[0]
     return {_leaf_key(path): np.asarray(leaf) for path, leaf in leaves}
 
 
+def _state_keys(template: Any) -> list[str]:
+    """The keys ``agent/<path>`` of ``template``'s leaves, as :func:`flatten_state` names them."""
+    import jax
+
+    return [_leaf_key(path) for path, _ in jax.tree_util.tree_flatten_with_path(template)[0]]
+
+
+def _shape_dtype(leaf: Any) -> tuple[tuple[int, ...], np.dtype]:
+    """Shape and dtype of an array or of a ``jax.ShapeDtypeStruct``."""
+    if hasattr(leaf, "shape") and hasattr(leaf, "dtype"):
+        return tuple(leaf.shape), np.dtype(leaf.dtype)
+    value = np.asarray(leaf)
+    return value.shape, value.dtype
+
+
 def unflatten_state(template: Any, arrays: dict[str, np.ndarray], where: str) -> Any:
-    """Fill ``template``'s structure with ``arrays``; shapes and dtypes must match."""
+    """Fill ``template``'s structure with ``arrays``; shapes and dtypes must match.
+
+    ``template``'s leaves may be arrays or ``jax.ShapeDtypeStruct`` (only their shapes and
+    dtypes are read). Every leaf of the result is a JAX array of the stored values.
+    """
+    import jax
+
     leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
     out = []
     for path, leaf in leaves:
@@ -119,10 +147,11 @@ def unflatten_state(template: Any, arrays: dict[str, np.ndarray], where: str) ->
                 f"checkpoint {where} lacks {key}; it was written for another config"
             )
         value = arrays[key]
-        if value.shape != np.shape(leaf) or value.dtype != np.asarray(leaf).dtype:
+        shape, dtype = _shape_dtype(leaf)
+        if value.shape != shape or value.dtype != dtype:
             raise CheckpointError(
                 f"checkpoint {where} has {key} of shape {value.shape} {value.dtype}; this config "
-                f"needs {np.shape(leaf)} {np.asarray(leaf).dtype}"
+                f"needs {shape} {dtype}"
             )
         out.append(jax.numpy.asarray(value))
     return jax.tree_util.tree_unflatten(treedef, out)
@@ -160,16 +189,15 @@ def load_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     Raises:
         CheckpointError: one line, if it is missing, damaged or of another version.
     """
-    return _read(Path(path), meta_only=False)
+    return _read(Path(path), keys=None)
 
 
 @dataclasses.dataclass(frozen=True)
 class CheckpointMeta:
     """A checkpoint's ``meta`` record, typed.
 
-    What :meth:`momba.training.loop.Trainer.save` writes; every reader but the policy
-    loader (:mod:`momba.policy`, still on the dict of :func:`read_checkpoint_meta`) reads it
-    by attribute.
+    What :meth:`momba.training.loop.Trainer.save` writes; every reader reads it by
+    attribute (:meth:`read`, or :func:`restore` beside the agent state).
 
     Attributes:
         config: the run's config as stored (``Config.to_dict()``), or ``None``.
@@ -243,11 +271,15 @@ def read_checkpoint_meta(path: Path) -> dict[str, Any]:
     Raises:
         CheckpointError: one line, as :func:`load_checkpoint`.
     """
-    return _read(Path(path), meta_only=True)[1]
+    return _read(Path(path), keys=())[1]
 
 
-def _corrupt_reason(error: BaseException) -> str:
-    """Our own words for why a file could not be read (never numpy's pickle advice)."""
+def corrupt_reason(error: BaseException) -> str:
+    """Our own words for why an ``.npz`` file could not be read (never numpy's pickle advice).
+
+    Args:
+        error: one of :data:`READ_ERRORS`, raised by ``np.load`` or by reading a member.
+    """
     if isinstance(error, zipfile.BadZipFile | EOFError):
         text = str(error)
         if "CRC" in text:
@@ -261,26 +293,30 @@ def _corrupt_reason(error: BaseException) -> str:
     return text
 
 
-_READ_ERRORS = (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError, UnicodeDecodeError)
+#: What reading an ``.npz`` file (``np.load`` and its members) raises for a missing, truncated,
+#: damaged or foreign file; :func:`corrupt_reason` words each.
+READ_ERRORS = (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError, UnicodeDecodeError)
 
 
-def _read(path: Path, meta_only: bool) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def _read(path: Path, keys: Collection[str] | None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The arrays (``keys`` of them that it holds, or all: ``None``) and meta of a state file."""
     if not path.is_file():
         raise CheckpointError(
             f"no checkpoint at {path}; allowed: a run folder written by momba train"
         )
     try:
-        if meta_only:  # np.load of a zip reads members lazily: only `meta` is decompressed
+        if keys is not None:  # np.load of a zip reads members lazily: only these are read
             with np.load(path, allow_pickle=False) as data:
-                arrays = {"meta": data["meta"]}
+                wanted = [k for k in keys if k in data.files]
+                arrays = {"meta": data["meta"], **{k: data[k] for k in wanted}}
         else:
             with open(path, "rb") as f:
                 raw = f.read()
             with np.load(io.BytesIO(raw), allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
         meta = json.loads(arrays.pop("meta").tobytes().decode())
-    except _READ_ERRORS as e:
-        reason = _corrupt_reason(e)
+    except READ_ERRORS as e:
+        reason = corrupt_reason(e)
         raise CheckpointError(
             f"checkpoint {path} is corrupt or not a momba checkpoint ({reason})"
         ) from None
@@ -364,12 +400,14 @@ def write_buffer_segments(
 def prune_buffer_segments(folder: Path, layout: dict[str, Any] | None) -> None:
     """Delete the segment files ``layout`` does not name and every stale temporary file.
 
-    Temporaries (``*.tmp``, a killed writer's) go from the run folder, ``fronts/``,
-    ``evaluations/`` and ``buffer/``; the caller holds the folder's writer lock, so none is
-    in flight.
+    Temporaries (``*.tmp``, a killed writer's) go from the run folder and each folder in it
+    (``fronts/``, ``evaluations/``, ``buffer/``, ...); the caller holds the folder's writer
+    lock, so none is in flight.
     """
-    for sub in (folder, folder / "fronts", folder / "evaluations"):
-        remove_temporaries(sub)
+    remove_temporaries(folder)
+    if folder.is_dir():
+        for sub in sorted(p for p in folder.iterdir() if p.is_dir() and not p.is_symlink()):
+            remove_temporaries(sub)
     directory = folder / BUFFER_DIR
     if not directory.is_dir():
         return
@@ -441,9 +479,9 @@ def _read_segment(path: Path, state: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
-    except _READ_ERRORS as e:
+    except READ_ERRORS as e:
         raise CheckpointError(
-            f"buffer segment {path} of checkpoint {state} is corrupt ({_corrupt_reason(e)})"
+            f"buffer segment {path} of checkpoint {state} is corrupt ({corrupt_reason(e)})"
         ) from None
 
 
@@ -552,3 +590,51 @@ def read_checkpoint(
         read_buffer_segments(folder, buffer, meta["buffer"])
     arrays = {k: v for k, v in arrays.items() if not k.startswith("buffer/")}
     return arrays, meta
+
+
+# --------------------------------------------------------------------- restore
+def restore(
+    folder: str | Path, template: Any, *, leaves: Sequence[str] | None = None
+) -> tuple[Any, CheckpointMeta]:
+    """The agent state of the checkpoint in run folder ``folder``, and its meta record.
+
+    The one reader of a checkpoint's agent state for inference
+    (:func:`momba.training.loop.load_agent`, :func:`momba.load_policy`, ``momba evaluate``,
+    the deploy commands). Only the state file's members the result needs are read (the
+    ``.npz`` is read lazily); the replay buffer (segment files, or a format-1 file's
+    ``buffer/`` members) stays on disk.
+
+    Args:
+        folder: the run folder (its :data:`CHECKPOINT_NAME`).
+        template: the agent-state pytree whose structure, shapes and dtypes the state has,
+            e.g. ``jax.eval_shape(agent.init, 0)`` (its ``ShapeDtypeStruct`` leaves are only
+            read, so nothing is computed) or ``agent.init(0)``.
+        leaves: the names of the template's top-level fields to read (a dataclass template
+            such as :class:`momba.agent.AgentState`), e.g. ``("actor", "obs_stats")`` for a
+            policy; the other fields are ``None`` in the result. ``None``: every field.
+
+    Returns:
+        ``(state, meta)``: ``template``'s structure filled with the stored arrays (JAX arrays,
+        bit-equal to the saved ones) and the :class:`CheckpointMeta`.
+
+    Raises:
+        CheckpointError: one line naming the file, for a missing, damaged or foreign state
+            file, or one written for another config (a missing leaf or another shape).
+        ValueError: one line, for a name in ``leaves`` that is no field of ``template``.
+    """
+    if leaves is not None:
+        if not dataclasses.is_dataclass(template):
+            raise ValueError(
+                f"leaves={list(leaves)!r} needs a dataclass template (e.g. AgentState); got a "
+                f"{type(template).__name__}; allowed: leaves=None"
+            )
+        names = [f.name for f in dataclasses.fields(template)]
+        if unknown := [name for name in leaves if name not in names]:
+            raise ValueError(
+                f"leaves entry {unknown[0]!r} is no field of {type(template).__name__}; "
+                f"allowed: {', '.join(names)}"
+            )
+        template = dataclasses.replace(template, **{n: None for n in names if n not in leaves})
+    path = Path(folder) / CHECKPOINT_NAME
+    arrays, meta = _read(path, keys=_state_keys(template))
+    return unflatten_state(template, arrays, str(path)), CheckpointMeta.from_dict(meta)

@@ -39,8 +39,8 @@ from momba.training.checkpoint import (
     CheckpointMeta,
     FaultHook,
     flatten_state,
-    load_checkpoint,
     read_checkpoint,
+    restore,
     unflatten_state,
     write_checkpoint,
 )
@@ -589,14 +589,23 @@ def _resume_locked(
     return trainer.run()
 
 
-def load_agent(run_dir: str | Path):
-    """The config, agent and agent state of a run folder's latest checkpoint."""
+def load_agent(run_dir: str | Path) -> tuple[Config, Agent, Any, int]:
+    """The config, agent and agent state of a run folder's latest checkpoint.
+
+    The agent state is read whole (:func:`momba.training.checkpoint.restore`); the replay
+    buffer stays on disk.
+
+    Returns:
+        ``(config, agent, state, step)``: ``step`` is the checkpoint's environment step.
+
+    Raises:
+        momba.training.checkpoint.CheckpointError: one line, for a missing, damaged or foreign
+            checkpoint.
+    """
     folder = RunFolder(run_dir)
     config = from_dict(folder.read_config())
     env = make_env(config.env_id, config.env_kwargs)
     agent = build_agent(config, env)
     env.close()
-    arrays, meta = load_checkpoint(folder.checkpoint_path)
-    template = agent.init(0)
-    state = unflatten_state(template, arrays, str(folder.checkpoint_path))
-    return config, agent, state, CheckpointMeta.from_dict(meta).step
+    state, meta = restore(folder.path, jax.eval_shape(agent.init, 0))  # shapes: nothing computed
+    return config, agent, state, meta.step

@@ -221,7 +221,7 @@ class EvaluationRecorder:
         plot_front(
             front.returns,
             front.preferences,
-            self.folder.path / "front.png",
+            self.folder.front_plot_path,
             title=front_title(
                 f"{self.label}  step {row['step']}", row["hv"], front.returns, self.env_id
             ),

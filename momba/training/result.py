@@ -59,16 +59,7 @@ def finished_result(folder: RunFolder, config: Config, meta: CheckpointMeta | No
     counts.pop("critic", None)
     front = None
     with contextlib.suppress(ValueError, OSError):
-        a = folder.read_front()
-        front = FrontEvaluation(
-            preferences=a["preferences"],
-            returns=a["returns"],
-            episode_returns=a["episode_returns"],
-            episode_lengths=a["episode_lengths"],
-            discounted_returns=a.get("discounted_returns"),
-            gamma=float(a["gamma"]) if "gamma" in a else None,
-            seed=int(a["seed"]) if "seed" in a else 0,
-        )
+        front = FrontEvaluation.from_arrays(folder.read_front())
     if meta is not None:
         rows = list(meta.rows)
     else:

@@ -12,7 +12,13 @@ Layout (format version :data:`FORMAT_VERSION`)::
       checkpoint.npz       the latest checkpoint (agent and loop state; the commit point)
       buffer/segment_*.npz the replay buffer of that checkpoint (momba.training.checkpoint)
       evaluations/step_000005000-p100-e5-s0.{npz,json}   re-evaluations (momba evaluate)
+      tensorboard/         TensorBoard event files (momba train --tensorboard)
       baseline.log         a baseline's printed output (baselines only)
+      utilities.{npz,json} DPMORL's utility functions (momba.baselines.utilities; dpmorl only)
+      normaliser.json      DPMORL's return normaliser at the last evaluation (dpmorl only)
+
+:class:`RunFolder` names every one of these paths; nothing else spells them. Importing this
+module loads no JAX, so the sweep driver and the report use it too.
 
 A multi-seed run (``momba train --seeds``) is a folder of single-seed run folders
 ``ROOT/seed_<k>`` (:func:`seed_folders`, :func:`seed_run_folders`).
@@ -31,6 +37,7 @@ import csv
 import dataclasses
 import io
 import json
+import re
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -42,11 +49,11 @@ from momba.algorithms import can, refusal
 from momba.config import Config, from_dict
 from momba.evaluation.metrics import FRONT_METRICS
 from momba.training.checkpoint import (
-    _READ_ERRORS,
     CHECKPOINT_NAME,
     FORMAT_VERSION,
+    READ_ERRORS,
     CheckpointMeta,
-    _corrupt_reason,
+    corrupt_reason,
 )
 from momba.training.files import LOCK_NAME, atomic_savez, atomic_write, folder_lock, make_dirs
 
@@ -58,8 +65,17 @@ BASELINE_LOG_NAME = "baseline.log"
 SEED_PREFIX = "seed_"
 #: Folder of a run folder that holds the evaluated fronts.
 FRONTS_NAME = "fronts"
-#: The names of the evaluated fronts in :data:`FRONTS_NAME` (``step_<N>.npz``), as a glob.
+#: The names of the evaluated fronts in :data:`FRONTS_NAME` (``step_<N>.npz``), as a glob;
+#: the re-evaluations in :data:`EVALUATIONS_NAME` (``step_<N>-p<P>-e<E>-s<S>.npz``) match it too.
 FRONT_GLOB = "step_*.npz"
+#: Folder of a run folder that holds the TensorBoard event files.
+TENSORBOARD_NAME = "tensorboard"
+#: The plot of the latest front.
+FRONT_PLOT_NAME = "front.png"
+#: A DPMORL run's utility functions: the arrays and the JSON description.
+UTILITIES_NPZ_NAME, UTILITIES_JSON_NAME = "utilities.npz", "utilities.json"
+#: A DPMORL run's return normaliser, as of its last evaluation.
+NORMALISER_NAME = "normaliser.json"
 
 #: The columns of :data:`METRIC_COLUMNS` that measure time: they differ between two runs of one
 #: seed and config, every other column is equal (determinism on CPU).
@@ -126,9 +142,14 @@ class RunState:
     diverged: str | None = None
 
 
+def seed_folder_name(seed: int) -> str:
+    """The name of seed ``seed``'s folder in a multi-seed run (or a sweep cell): ``seed_<k>``."""
+    return f"{SEED_PREFIX}{int(seed)}"
+
+
 def seed_folder(root: str | Path, seed: int) -> Path:
     """The run folder of seed ``seed`` of the multi-seed run in ``root``: ``root/seed_<k>``."""
-    return Path(root) / f"{SEED_PREFIX}{int(seed)}"
+    return Path(root) / seed_folder_name(seed)
 
 
 def seed_of(path: str | Path) -> int | None:
@@ -287,12 +308,42 @@ class RunFolder:
         return self.fronts_dir / f"step_{step:09d}.npz"
 
     @property
+    def front_plot_path(self) -> Path:
+        """The plot of the latest front (:data:`FRONT_PLOT_NAME`)."""
+        return self.path / FRONT_PLOT_NAME
+
+    @property
     def evaluations_dir(self) -> Path:  # noqa: D102
         return self.path / EVALUATIONS_NAME
+
+    def evaluation_paths(self) -> list[Path]:
+        """The stored re-evaluations' fronts (``evaluations/step_*.npz``), sorted by name."""
+        return sorted(self.evaluations_dir.glob(FRONT_GLOB))
+
+    @staticmethod
+    def step_of(path: str | Path) -> int | None:
+        """The step ``N`` of a front or re-evaluation file named ``step_<N>...``, else ``None``."""
+        match = re.match(r"step_(\d+)", Path(path).name)
+        return int(match.group(1)) if match else None
 
     @property
     def baseline_log_path(self) -> Path:  # noqa: D102
         return self.path / BASELINE_LOG_NAME
+
+    @property
+    def tensorboard_dir(self) -> Path:
+        """The TensorBoard event folder (:data:`TENSORBOARD_NAME`)."""
+        return self.path / TENSORBOARD_NAME
+
+    @property
+    def utilities_paths(self) -> tuple[Path, Path]:
+        """A DPMORL run's utility files: ``(utilities.npz, utilities.json)``."""
+        return self.path / UTILITIES_NPZ_NAME, self.path / UTILITIES_JSON_NAME
+
+    @property
+    def normaliser_path(self) -> Path:
+        """A DPMORL run's return normaliser (:data:`NORMALISER_NAME`)."""
+        return self.path / NORMALISER_NAME
 
     def evaluation_stem(self, step: int, prefs: int, episodes: int, seed: int) -> Path:
         """Path without suffix of a re-evaluation: ``evaluations/step_<N>-p<P>-e<E>-s<S>``."""
@@ -639,8 +690,21 @@ class RunFolder:
         path = self.front_path(step)
         if not path.is_file():
             raise RunFolderError(f"{self.path} holds no front of step {step} ({path})")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                return {k: data[k] for k in data.files}
-        except _READ_ERRORS as e:
-            raise RunFolderError(f"{path} is damaged ({_corrupt_reason(e)})") from None
+        return _read_arrays(path)
+
+    def read_evaluation(self, path: str | Path) -> dict[str, np.ndarray]:
+        """The raw arrays of the re-evaluation file ``path`` (:meth:`write_evaluation`'s ``.npz``).
+
+        Raises:
+            RunFolderError: one line naming the file, for a damaged one.
+        """
+        return _read_arrays(Path(path))
+
+
+def _read_arrays(path: Path) -> dict[str, np.ndarray]:
+    """Every array of the ``.npz`` at ``path``; a one-line :class:`RunFolderError` if damaged."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except READ_ERRORS as e:
+        raise RunFolderError(f"{path} is damaged ({corrupt_reason(e)})") from None

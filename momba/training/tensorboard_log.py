@@ -19,13 +19,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from momba.training.hooks import Hook
-from momba.training.run_folder import METRIC_COLUMNS
+from momba.training.run_folder import METRIC_COLUMNS, RunFolder
 
 if TYPE_CHECKING:
     from momba.training.loop import Trainer
-
-#: The event folder inside each run folder.
-TENSORBOARD_DIR = "tensorboard"
 
 
 def scalar_columns(row: dict[str, Any]) -> dict[str, float]:
@@ -49,8 +46,8 @@ class TensorBoard(Hook):
 
     @staticmethod
     def log_dir(run_dir: str | Path) -> Path:
-        """The event folder of the run folder ``run_dir``."""
-        return Path(run_dir) / TENSORBOARD_DIR
+        """The event folder of the run folder ``run_dir`` (:attr:`RunFolder.tensorboard_dir`)."""
+        return RunFolder(run_dir).tensorboard_dir
 
     def on_start(self, trainer: Trainer) -> None:  # noqa: D102
         from tensorboard.summary.writer.event_file_writer import EventFileWriter

@@ -88,3 +88,36 @@ def tiny_train_flags(steps: int) -> list[str]:
         "--set", "actor.width=8", "--set", "actor.blocks=1",
         "--set", "critic.width=8", "--set", "critic.blocks=1", "--set", "num_atoms=11",
     ]  # fmt: skip
+
+
+class SavedFigures(list):
+    """The matplotlib figures saved since :func:`saved_figures`, each once, in order.
+
+    Attributes:
+        stems: the stem of each file saved by path (not through a file object) -> its figure.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.stems = {}
+
+
+def saved_figures(monkeypatch) -> SavedFigures:
+    """Record every figure saved from now on (this test's): patches matplotlib's
+    ``Figure.savefig``, the one call every momba plot ends in, and still saves."""
+    from pathlib import Path
+
+    import matplotlib.figure
+
+    saved = SavedFigures()
+    savefig = matplotlib.figure.Figure.savefig
+
+    def recording(fig, fname, *args, **kwargs):
+        if not any(f is fig for f in saved):
+            saved.append(fig)
+        if isinstance(fname, str | Path):
+            saved.stems[Path(fname).stem] = fig
+        return savefig(fig, fname, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", recording)
+    return saved

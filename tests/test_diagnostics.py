@@ -45,8 +45,8 @@ def hand_batch(rewards, terminated) -> Batch:
 
 
 def soft_by_hand(agent: Agent, state, batch: Batch, key) -> float:
-    x = agent._norm_obs(state.obs_stats, batch.next_obs)
-    _, logp = agent._policy(state.actor, x, batch.preference, key)
+    x = agent.normalise_obs(state.obs_stats, batch.next_obs)
+    _, logp = agent.sample_unit(state.actor, x, batch.preference, key)
     return float(-jnp.exp(state.log_alpha) * jnp.mean(logp))
 
 

@@ -2,6 +2,7 @@
 
 import gymnasium as gym
 import pytest
+from conftest import saved_figures
 
 from momba.cli import join_negative_values, main
 
@@ -77,15 +78,12 @@ def test_a_missing_env_dependency_is_one_line_with_the_install_hint(capsys):
 
 
 def test_ctrl_c_names_the_resume_command(tmp_path, monkeypatch, capsys):
-    import momba.algorithms
+    import mujoco
 
-    class Interrupted:
-        seeds_together = True
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt  # Ctrl-C while the training envs are built
 
-        def train_runs(self, *args, **kwargs):
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(momba.algorithms, "algorithm", lambda name: Interrupted())
+    monkeypatch.setattr(mujoco.MjSpec, "from_file", staticmethod(interrupted))
     out = tmp_path / "run"
     assert main(["train", "--env", "momba/Hopper-v4", "--out", str(out), "--no-progress"]) == 130
     assert _one_line(capsys) == (
@@ -151,8 +149,7 @@ def test_a_3_objective_fronts_figure_titles_each_panel_by_its_pair(tmp_path, mon
     analysis = SimpleNamespace(
         labels=["momba"], groups={("momba/Hopper-v3", "momba"): group}, notes=[]
     )
-    drawn = []
-    monkeypatch.setattr(figures, "_save", lambda fig, stem: drawn.append(fig) or [])
+    drawn = saved_figures(monkeypatch)
     figures.plot_fronts(analysis, "momba/Hopper-v3", tmp_path / "fronts")
     titles = [ax.get_title() for ax in drawn[0].axes if ax.get_visible()]
     assert titles == ["momba (1 seed): jump vs forward", "energy vs forward", "energy vs jump"]

@@ -1,7 +1,9 @@
 """Issue 15: what a new user tripped on (run folders, errors that wait, help, progress, figures).
 
-The "errors that wait" tests prove that nothing expensive ran by making the batched env,
-the agent and the checkpoint loader raise if they are reached (:func:`no_build`).
+The "errors that wait" tests prove that nothing expensive ran by making the libraries that
+every environment and every agent go through raise if they are reached (:func:`no_build`):
+MuJoCo's model compilers and Flax's ``Module.init``/``apply``. So they check the order of the
+checks, not where momba's code happens to build things.
 """
 
 import ast
@@ -11,8 +13,11 @@ import re
 import types
 from pathlib import Path
 
+import flax.linen
+import mujoco
 import numpy as np
 import pytest
+from conftest import saved_figures
 from tqdm.auto import tqdm
 
 import momba.baselines
@@ -40,18 +45,59 @@ FLAGS += ["--set", "agent.critic.width=8", "--set", "agent.num_atoms=11"]
 FLAGS += ["--set", "agent.batch_size=8", "--env", "momba/Swimmer-v4"]
 
 
-@pytest.fixture
-def no_build(monkeypatch):
-    """Make every expensive step (batched env, agent, checkpoint arrays) fail the test."""
+def _forbid(monkeypatch, targets, what: str) -> None:
+    """Make each ``(owner, name)`` of ``targets`` (third-party library functions) fail the test."""
 
     def expensive(*args, **kwargs):
-        raise AssertionError("an expensive step ran before the cheap checks")
+        raise AssertionError(f"{what} ran before the cheap checks")
 
-    monkeypatch.setattr(loop, "make_batched_env", expensive)
-    monkeypatch.setattr(momba.envs, "make_batched_env", expensive)
-    monkeypatch.setattr(loop, "build_agent", expensive)
-    monkeypatch.setattr(loop, "load_agent", expensive)
-    monkeypatch.setattr(loop, "load_checkpoint", expensive)
+    for owner, name in targets:
+        monkeypatch.setattr(owner, name, staticmethod(expensive))
+
+
+#: What every network goes through: a state is initialised (also the shapes of
+#: ``jax.eval_shape``) or a network is applied (training, evaluation, a policy's act).
+NETWORKS = ((flax.linen.Module, "init"), (flax.linen.Module, "apply"))
+#: What every environment goes through: its MuJoCo model is compiled (momba's tasks from an
+#: ``MjSpec``, MO-Gymnasium's from an XML file or string).
+MODELS = (
+    (mujoco.MjSpec, "from_file"),
+    (mujoco.MjModel, "from_xml_path"),
+    (mujoco.MjModel, "from_xml_string"),
+)
+
+
+@pytest.fixture
+def no_build(monkeypatch):
+    """Make every expensive step (an environment, an agent, a network) fail the test."""
+    _forbid(monkeypatch, MODELS + NETWORKS, "an environment or agent build")
+
+
+@pytest.fixture
+def no_training(monkeypatch):
+    """Make applying a network (a training step, an evaluation) fail the test.
+
+    What a finished run may still do when resumed: build one environment and the agent's
+    shapes to count its parameters.
+    """
+    _forbid(monkeypatch, NETWORKS[1:], "a network's apply (training or evaluation)")
+
+
+def test_no_build_stops_every_environment_and_agent(no_build, tiny):
+    from momba.envs.interface import EnvInterface
+
+    config = tiny(env_id="momba/Swimmer-v4")
+    with pytest.raises(AssertionError, match="before the cheap checks"):
+        momba.envs.make_batched_env(config.env_id, 2)
+    with pytest.raises(AssertionError, match="before the cheap checks"):
+        momba.envs.make_env(config.env_id)
+    with pytest.raises(AssertionError, match="before the cheap checks"):
+        loop.Trainer(config, progress=False)
+    interface = EnvInterface(
+        config.env_id, (8,), (2,), (-1.0, -1.0), (1.0, 1.0), ("forward", "energy")
+    )
+    with pytest.raises(AssertionError, match="before the cheap checks"):
+        loop.build_agent(config, interface).init(0)
 
 
 def _run_folder(path: Path, config: Config) -> Path:
@@ -350,7 +396,7 @@ def test_sweep_bar_counts_running_trials():
     assert running_and_queued(3, None) == (3, 0)
 
 
-def test_resume_of_a_finished_run_changes_nothing(tmp_path, capsys, no_build, tiny):
+def test_resume_of_a_finished_run_changes_nothing(tmp_path, capsys, no_training, tiny):
     config = tiny(env_id="momba/Swimmer-v4", steps=200)
     run = _run_folder(tmp_path / "run", config)
     rows = [{"step": 200, "hv": 0.0, "eum": 3.5, "cardinality": 1}]
@@ -373,11 +419,7 @@ def test_real_run_progress_finished_resume_and_summary(tmp_path, capsys, monkeyp
     captured = capsys.readouterr()
     assert "momba/Swimmer-v4 evaluating" in captured.err  # the bar's status while evaluating
     files = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
-
-    def expensive(*args, **kwargs):
-        raise AssertionError("a finished run built a batched env")
-
-    monkeypatch.setattr(loop, "make_batched_env", expensive)
+    _forbid(monkeypatch, NETWORKS[1:], "a finished run's training or evaluation")
     assert main(["train", "--resume", str(run), "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "already finished at step 120; nothing was trained or changed" in out
@@ -419,22 +461,10 @@ def test_objective_names():
     assert objective_names(None, 2) == ["obj0", "obj1"]
 
 
-def _capture(monkeypatch, module):
-    figures = []
-    save = module._save
-
-    def keep(fig, *args):
-        figures.append(fig)
-        return save(fig, *args)
-
-    monkeypatch.setattr(module, "_save", keep)
-    return figures
-
-
 def test_front_plot_axes_and_empty(tmp_path, monkeypatch):
     import momba.plotting as plotting
 
-    figures = _capture(monkeypatch, plotting)
+    figures = saved_figures(monkeypatch)
     returns = np.array([[1.0, 2.0, 3.0], [3.0, 2.0, 1.0]])
     prefs = equally_spaced_preferences(3, 3)[:2]
     plotting.plot_front(
@@ -486,7 +516,7 @@ def test_report_figures(tmp_path, monkeypatch):
 
     env_id = "momba/Hopper-v4"
     analysis = _report_analysis(tmp_path / "runs", env_id)
-    captured = _capture(monkeypatch, figures)
+    captured = saved_figures(monkeypatch)
     png, _ = figures.plot_fronts(analysis, env_id, tmp_path / "fronts")
     fig = captured[-1]
     titles = [ax.get_title() for ax in fig.axes if ax.get_visible()]

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 import scipy.stats
+from conftest import saved_figures
 
 from momba.config import Config, preset
 from momba.evaluation.preferences import equally_spaced_preferences
@@ -432,14 +433,7 @@ def test_hv_at_equal_training_time_by_hand(timed):
 
 
 def test_report_against_training_time(timed, tmp_path, monkeypatch):
-    xlabels = {}
-    save = figures._save
-
-    def recording_save(fig, stem):
-        xlabels[stem.name] = [ax.get_xlabel() for ax in fig.axes]
-        return save(fig, stem)
-
-    monkeypatch.setattr(figures, "_save", recording_save)
+    saved = saved_figures(monkeypatch)
     parser = argparse.ArgumentParser(prog="momba")
     add_parser(parser.add_subparsers(dest="command", required=True))
     out = tmp_path / "report"
@@ -450,8 +444,12 @@ def test_report_against_training_time(timed, tmp_path, monkeypatch):
     for suffix in (".png", ".pdf"):
         path = out / "figures" / f"curves_{slug}{suffix}"
         assert path.is_file() and path.stat().st_size > 0
+
     # the curves reach 1000 s (momba-fast's common range ends where seed 0 ends): minutes
-    assert xlabels[f"curves_{slug}"] == ["training time (min), evaluations excluded"] * 2
+    def xlabels(stem):  # of the figure last saved as `stem`
+        return [ax.get_xlabel() for ax in saved.stems[stem].axes]
+
+    assert xlabels(f"curves_{slug}") == ["training time (min), evaluations excluded"] * 2
     assert figures.time_unit(600.0) == ("s", 1.0) and figures.time_unit(4e4) == ("h", 3600.0)
     curves = [r for r in _csv(out / "tables" / "curves_train_s.csv") if r["metric"] == "hv"]
     fast = {float(r["train_s"]): float(r["iqm"]) for r in curves if r["label"] == "momba-fast"}
@@ -479,7 +477,7 @@ def test_report_against_training_time(timed, tmp_path, monkeypatch):
     assert "and figures" in notes[0] and notes[0] in text
     # the default stays steps, and the table is there too
     write_report(timed, tmp_path / "steps", reference="capql", reps=REPS)
-    assert xlabels[f"curves_{slug}"] == ["environment steps"] * 2
+    assert xlabels(f"curves_{slug}") == ["environment steps"] * 2
     assert _csv(tmp_path / "steps" / "tables" / "equal_time.csv")
     assert not (tmp_path / "steps" / "tables" / "curves_train_s.csv").read_text()
     with pytest.raises(ValueError, match="--x 'time' is invalid; allowed: step, train_s"):

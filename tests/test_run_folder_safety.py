@@ -365,34 +365,44 @@ def test_damaged_files_in_a_sweep_root_fail_their_trial_alone(trained_run, tmp_p
 
 
 # ------------------------------------------------------------------ durable writes
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="names fds by /proc (Linux)")
 def test_renames_and_new_folders_are_fsynced_before_the_clean_up(tmp_path, monkeypatch):
+    from pathlib import Path
+
     from momba.agent import ReplayBuffer
     from momba.config import preset
-    from momba.training import checkpoint, files
+    from momba.training.checkpoint import write_checkpoint
 
-    events = []
-    fsync = files.fsync_dir
-    monkeypatch.setattr(files, "fsync_dir", lambda p: (events.append(("fsync", p)), fsync(p)))
     run = tmp_path / "root" / "run"
+    stale = run / "metrics.csv.123.deadbeef.tmp"  # a killed writer's
+    events = []  # (folder fsynced, the checkpoint is in place, the stale temporary is still there)
+    fsync = os.fsync
+
+    def recording(fd):  # the system call every durable write ends in
+        path = Path(os.readlink(f"/proc/self/fd/{fd}"))
+        if path.is_dir():
+            events.append((path, (run / "checkpoint.npz").exists(), stale.exists()))
+        return fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", recording)
     folder = RunFolder(run)
     folder.create(preset("momba").to_dict(), "test")
-    assert ("fsync", tmp_path / "root") in events  # the new run folder, in its parent
-    assert ("fsync", run) in events  # fronts/ and config.json, in the run folder
+    folders = [path for path, *_ in events]
+    assert tmp_path / "root" in folders  # the new run folder, in its parent
+    assert run in folders  # fronts/ and config.json, in the run folder
     events.clear()
     folder.write_metrics([{"step": 0}])
-    assert events == [("fsync", run)]
+    assert events == [(run, False, False)]
     buffer = ReplayBuffer(8, 3, 1, 2, seed=0)
     for k in range(4):
         buffer.add(np.full(3, k), np.zeros(1), np.zeros(2), np.full(3, k + 1), False, np.ones(2))
-    prune = checkpoint.prune_buffer_segments
-    monkeypatch.setattr(
-        checkpoint, "prune_buffer_segments", lambda *a: (events.append(("prune",)), prune(*a))
-    )
     events.clear()
-    (run / "metrics.csv.123.deadbeef.tmp").write_bytes(b"a killed writer's")
-    checkpoint.write_checkpoint(run, {}, {"step": 4}, buffer)
-    state = events.index(("fsync", run))  # the state file's rename
-    assert events.index(("prune",)) > state
+    stale.write_bytes(b"a killed writer's")
+    write_checkpoint(run, {}, {"step": 4}, buffer)
+    # the state file's rename is durable while the stale temporary is still there: the
+    # clean-up comes after the commit
+    assert (run, True, True) in events
+    assert (run / "buffer", False, True) in events  # the segment, before the state file
     assert not list(run.glob("*.tmp"))  # the clean-up removed the stale temporary
 
 

@@ -127,12 +127,12 @@ def test_a_module_colon_id_trains_with_its_kwargs_and_records_the_interface(user
 
 
 def test_load_policy_needs_no_env_and_flattens_observations(user_run, monkeypatch):
-    import momba.envs
+    import gymnasium
 
     def no_env(*args, **kwargs):
         raise AssertionError("load_policy built the env")
 
-    monkeypatch.setattr(momba.envs, "make_env", no_env)
+    monkeypatch.setattr(gymnasium, "make", no_env)  # what every env of momba.envs goes through
     policy = load_policy(user_run)
     assert (policy.obs_dim, policy.observation_shape, policy.action_dim) == (6, (2, 3), 2)
     assert policy.objectives == ("obj0", "obj1", "obj2")

@@ -440,11 +440,11 @@ def _pieces(agent: Agent):
 
     def pieces(state: AgentState, batch: Batch, key: jax.Array):
         target, diag = agent.critic_target(state, batch, key)
-        x_next = agent._norm_obs(state.obs_stats, batch.next_obs)
-        a_next, logp_next = agent._policy(state.actor, x_next, batch.preference, key)
-        out_next = agent._critic_out(state.target_critic, x_next, a_next, batch.preference)
-        x = agent._norm_obs(state.obs_stats, batch.obs)
-        out = agent._critic_out(state.critic, x, agent._to_unit(batch.action), batch.preference)
+        x_next = agent.normalise_obs(state.obs_stats, batch.next_obs)
+        a_next, logp_next = agent.sample_unit(state.actor, x_next, batch.preference, key)
+        out_next = agent.critic_outputs(state.target_critic, x_next, a_next, batch.preference)
+        x = agent.normalise_obs(state.obs_stats, batch.obs)
+        out = agent.critic_outputs(state.critic, x, agent.to_unit(batch.action), batch.preference)
         loss, _ = agent.critic_loss(state.critic, state, batch, target)
         return {
             "target": target,

@@ -190,27 +190,55 @@ class Agent:
         out["total"] = sum(out.values())
         return out
 
-    # ------------------------------------------------------------- helpers
-    def _norm_obs(self, stats: ObsNormState, obs: jax.Array) -> jax.Array:
+    # ------------------------------------------------------------- pieces
+    # The pieces :meth:`act`, :meth:`critic_target` and the losses are made of; public so
+    # that a test (or a diagnostic) can recompute one of them by hand.
+    def normalise_obs(self, stats: ObsNormState, obs: jax.Array) -> jax.Array:
+        """Raw observations ``(B, obs_dim)`` as the networks see them (float32).
+
+        Normalised by ``stats`` (SPEC §2.2) when ``observation_norm`` is on, else only cast.
+        """
         obs = obs.astype(jnp.float32)
         return normalize_obs(stats, obs) if self.config.observation_norm else obs
 
-    def _to_unit(self, action: jax.Array) -> jax.Array:
-        """Env-bounded action → ``[-1, 1]``."""
+    def to_unit(self, action: jax.Array) -> jax.Array:
+        """Env-bounded actions ``(..., |A|)`` → ``[-1, 1]``."""
         low, high = jnp.asarray(self.action_low), jnp.asarray(self.action_high)
         return 2.0 * (action - low) / (high - low) - 1.0
 
-    def _to_env(self, unit: jax.Array) -> jax.Array:
-        """``[-1, 1]`` action → env bounds."""
+    def to_env(self, unit: jax.Array) -> jax.Array:
+        """``[-1, 1]`` actions ``(..., |A|)`` → env bounds."""
         low, high = jnp.asarray(self.action_low), jnp.asarray(self.action_high)
         return low + 0.5 * (unit + 1.0) * (high - low)
 
-    def _policy(self, actor: Params, x: jax.Array, pref: jax.Array, key: jax.Array):
-        """Sample ``(unit action, log π)`` for normalised observations ``x``."""
+    def sample_unit(
+        self, actor: Params, x: jax.Array, pref: jax.Array, key: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
+        """Sample from the tanh-Gaussian policy for normalised observations.
+
+        Args:
+            actor: the actor's parameters.
+            x: ``(B, obs_dim)`` observations of :meth:`normalise_obs`.
+            pref: ``(B, d)`` float32 preferences.
+            key: PRNG key (one draw per row).
+
+        Returns:
+            ``(unit action (B, |A|) in [-1, 1], log π (B,))``.
+        """
         mean, log_std = self.actor_net.apply(actor, jnp.concatenate([x, pref], axis=-1))
         return sample_tanh_normal(key, mean, log_std)
 
-    def _critic_out(self, critic: Params, x: jax.Array, unit_action: jax.Array, pref: jax.Array):
+    def critic_outputs(
+        self, critic: Params, x: jax.Array, unit_action: jax.Array, pref: jax.Array
+    ) -> jax.Array:
+        """The critic ensemble's raw outputs ``(num_critics, B, ...)`` (the variant's shape).
+
+        Args:
+            critic: the (target) critics' parameters.
+            x: ``(B, obs_dim)`` observations of :meth:`normalise_obs`.
+            unit_action: ``(B, |A|)`` actions in ``[-1, 1]`` (:meth:`to_unit`).
+            pref: ``(B, d)`` preferences.
+        """
         return self.critic_net.apply(critic, jnp.concatenate([x, unit_action, pref], axis=-1))
 
     def q_values(self, outputs: jax.Array, pref: jax.Array) -> jax.Array:
@@ -233,11 +261,11 @@ class Agent:
         Returns:
             ``(B, |A|)`` actions.
         """
-        x = self._norm_obs(state.obs_stats, obs)
+        x = self.normalise_obs(state.obs_stats, obs)
         mean, _ = self.actor_net.apply(
             state.actor, jnp.concatenate([x, pref.astype(jnp.float32)], axis=-1)
         )
-        return self._to_env(jnp.tanh(mean))
+        return self.to_env(jnp.tanh(mean))
 
     def sample(
         self, state: AgentState, key: jax.Array, obs: jax.Array, pref: jax.Array
@@ -257,9 +285,9 @@ class Agent:
             ``(next key, (B, |A|) actions)``.
         """
         key, sub = jax.random.split(key)
-        x = self._norm_obs(state.obs_stats, obs)
-        unit, _ = self._policy(state.actor, x, pref, sub)
-        return key, self._to_env(unit)
+        x = self.normalise_obs(state.obs_stats, obs)
+        unit, _ = self.sample_unit(state.actor, x, pref, sub)
+        return key, self.to_env(unit)
 
     def explore_parts(
         self,
@@ -280,9 +308,9 @@ class Agent:
         if random:
             unit = jax.random.uniform(sub, (self.action_dim,), jnp.float32, -1.0, 1.0)
         else:
-            x = self._norm_obs(obs_stats, obs)
-            unit, _ = self._policy(actor, x, pref.astype(jnp.float32), sub)
-        return obs_stats, key, self._to_env(unit)
+            x = self.normalise_obs(obs_stats, obs)
+            unit, _ = self.sample_unit(actor, x, pref.astype(jnp.float32), sub)
+        return obs_stats, key, self.to_env(unit)
 
     def explore(
         self, state: AgentState, obs: jax.Array, pref: jax.Array, random: bool
@@ -341,9 +369,9 @@ class Agent:
         else:  # raw rewards, as CAPQL
             r_scaled = batch.reward.astype(jnp.float32)
         rho = jnp.sum(pref * r_scaled, axis=-1)  # ρ = ωᵀ r̃
-        x_next = self._norm_obs(state.obs_stats, batch.next_obs)
-        a_next, logp_next = self._policy(state.actor, x_next, pref, key)  # a' ~ π(·|s', ω)
-        out = self._critic_out(state.target_critic, x_next, a_next, pref)  # (N, B, ...)
+        x_next = self.normalise_obs(state.obs_stats, batch.next_obs)
+        a_next, logp_next = self.sample_unit(state.actor, x_next, pref, key)  # a' ~ π(·|s', ω)
+        out = self.critic_outputs(state.target_critic, x_next, a_next, pref)  # (N, B, ...)
         # Clipped double Q: per sample, the target critic with the lower expected value.
         chosen = critic.select(out, pref)
         alpha = jnp.exp(state.log_alpha)
@@ -362,16 +390,16 @@ class Agent:
 
     def critic_loss(self, critic: Params, state: AgentState, batch: Batch, target: jax.Array):
         """Critic loss summed over the ensemble, averaged over the batch."""
-        x = self._norm_obs(state.obs_stats, batch.obs)
-        out = self._critic_out(critic, x, self._to_unit(batch.action), batch.preference)
+        x = self.normalise_obs(state.obs_stats, batch.obs)
+        out = self.critic_outputs(critic, x, self.to_unit(batch.action), batch.preference)
         loss = jnp.sum(jnp.mean(self.critic_variant.loss(out, target), axis=-1))
         return loss, jnp.mean(self.q_values(out, batch.preference))
 
     def actor_loss(self, actor: Params, state: AgentState, batch: Batch, key: jax.Array):
         """``mean(α log π(ã|s,ω) − min_i Q_i(s, ã, ω))``, ``ã`` reparameterised."""
-        x = self._norm_obs(state.obs_stats, batch.obs)
-        action, logp = self._policy(actor, x, batch.preference, key)
-        out = self._critic_out(state.critic, x, action, batch.preference)
+        x = self.normalise_obs(state.obs_stats, batch.obs)
+        action, logp = self.sample_unit(actor, x, batch.preference, key)
+        out = self.critic_outputs(state.critic, x, action, batch.preference)
         q = self.min_q(out, batch.preference)
         alpha = jnp.exp(state.log_alpha)
         return jnp.mean(alpha * logp - q), logp

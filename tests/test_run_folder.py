@@ -152,3 +152,36 @@ def test_re_evaluations_are_stored_under_evaluations(tmp_path):
     assert path == tmp_path / "evaluations" / "step_000000150-p3-e1-s0.npz"
     assert json.loads(path.with_suffix(".json").read_text()) == {"step": 150, "hv": 2.5}
     np.testing.assert_array_equal(np.load(path)["returns"], arrays["returns"])
+    # its readers: the listing, the step in the name, the arrays, a damaged file by name
+    assert folder.evaluation_paths() == [path]
+    assert RunFolder.step_of(path) == 150 and RunFolder.step_of(tmp_path / "x.npz") is None
+    np.testing.assert_array_equal(folder.read_evaluation(path)["returns"], arrays["returns"])
+    path.write_bytes(path.read_bytes()[:40])
+    with pytest.raises(RunFolderError, match=rf"^{path} is damaged \(not a complete .npz"):
+        folder.read_evaluation(path)
+
+
+def test_every_file_of_a_run_folder_is_named_by_the_run_folder(tmp_path):
+    from momba.experiments.spec import trial_id
+    from momba.training.tensorboard_log import TensorBoard
+
+    folder = RunFolder(tmp_path)
+    names = {
+        folder.config_path: "config.json",
+        folder.metrics_path: "metrics.csv",
+        folder.front_path(5000): "fronts/step_000005000.npz",
+        folder.front_plot_path: "front.png",
+        folder.checkpoint_path: "checkpoint.npz",
+        folder.tensorboard_dir: "tensorboard",
+        folder.baseline_log_path: "baseline.log",
+        folder.utilities_paths[0]: "utilities.npz",
+        folder.utilities_paths[1]: "utilities.json",
+        folder.normaliser_path: "normaliser.json",
+    }
+    assert [p.relative_to(tmp_path).as_posix() for p in names] == list(names.values())
+    assert TensorBoard.log_dir(tmp_path) == folder.tensorboard_dir
+    # a sweep's trial folder is a seed folder of its (label, env) cell, without JAX
+    assert trial_id("momba", "momba/Hopper-v4", 3) == "momba/momba-Hopper-v4/seed_3"
+    assert seed_folder("momba/momba-Hopper-v4", 3).as_posix() == trial_id(
+        "momba", "momba/Hopper-v4", 3
+    )

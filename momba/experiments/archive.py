@@ -22,10 +22,16 @@ import sys
 from pathlib import Path
 
 from momba.report.collect import find_run_folders
-from momba.training.run_folder import FRONT_GLOB, FRONTS_NAME, RunFolder
+from momba.training.run_folder import (
+    CONFIG_NAME,
+    FRONT_GLOB,
+    FRONTS_NAME,
+    METRICS_NAME,
+    RunFolder,
+)
 
 #: The files of a run folder that :func:`archive` copies (globs relative to the folder).
-SMALL_FILES = ("config.json", "metrics.csv", f"{FRONTS_NAME}/{FRONT_GLOB}")
+SMALL_FILES = (CONFIG_NAME, METRICS_NAME, f"{FRONTS_NAME}/{FRONT_GLOB}")
 
 
 def archive(source: str | Path, dest: str | Path) -> list[Path]:

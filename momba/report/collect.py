@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from momba.training.run_folder import RunFolder, RunStateName
+from momba.training.run_folder import CONFIG_NAME, RunFolder, RunStateName
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -158,7 +158,7 @@ def find_run_folders(root: str | Path) -> list[Path]:
     """
     root = Path(root)
     found = []
-    for path in sorted(root.rglob("config.json")):
+    for path in sorted(root.rglob(CONFIG_NAME)):
         try:
             record = json.loads(path.read_text())
         except (OSError, ValueError):

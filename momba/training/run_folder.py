@@ -57,6 +57,10 @@ from momba.training.checkpoint import (
 )
 from momba.training.files import LOCK_NAME, atomic_savez, atomic_write, folder_lock, make_dirs
 
+#: The run's record: format version, momba version, config, provenance (:meth:`RunFolder.create`).
+CONFIG_NAME = "config.json"
+#: One row per evaluation (:data:`METRIC_COLUMNS`).
+METRICS_NAME = "metrics.csv"
 #: Folder of a run folder that holds its re-evaluations (``momba evaluate``).
 EVALUATIONS_NAME = "evaluations"
 #: File of a baseline's run folder that receives the library's printed output.
@@ -172,7 +176,7 @@ def seed_folders(root: str | Path, seeds: list[int]) -> list[Path]:
 
 def seed_run_folders(root: str | Path) -> list[Path]:
     """The ``seed_<k>`` run folders (holding a ``config.json``) in ``root``, by increasing ``k``."""
-    found = [p.parent for p in Path(root).glob(f"{SEED_PREFIX}*/config.json")]
+    found = [p.parent for p in Path(root).glob(f"{SEED_PREFIX}*/{CONFIG_NAME}")]
     return sorted((p for p in found if seed_of(p) is not None), key=seed_of)
 
 
@@ -191,7 +195,7 @@ def check_seed_root(root: str | Path) -> Path:
         raise RunFolderError(f"--out {root} is a file; {allowed}")
     if not root.is_dir():
         return root
-    if (root / "config.json").exists() or (root / CHECKPOINT_NAME).exists():
+    if (root / CONFIG_NAME).exists() or (root / CHECKPOINT_NAME).exists():
         raise RunFolderError(
             f"--out {root} already holds a single-seed momba run; {allowed} "
             f"(or continue it with --resume {root})"
@@ -289,11 +293,11 @@ class RunFolder:
 
     @property
     def config_path(self) -> Path:  # noqa: D102
-        return self.path / "config.json"
+        return self.path / CONFIG_NAME
 
     @property
     def metrics_path(self) -> Path:  # noqa: D102
-        return self.path / "metrics.csv"
+        return self.path / METRICS_NAME
 
     @property
     def checkpoint_path(self) -> Path:  # noqa: D102
@@ -560,7 +564,7 @@ class RunFolder:
         return [
             p
             for p in self.path.rglob("*")
-            if not (p.is_dir() or p.name.endswith(".tmp") or p.name in ("config.json", LOCK_NAME))
+            if not (p.is_dir() or p.name.endswith(".tmp") or p.name in (CONFIG_NAME, LOCK_NAME))
         ]
 
     # ----------------------------------------------------------------- results

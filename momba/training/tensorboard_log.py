@@ -20,10 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from momba.training.hooks import Hook, RunView
-from momba.training.run_folder import METRIC_COLUMNS
-
-#: The event folder inside each run folder.
-TENSORBOARD_DIR = "tensorboard"
+from momba.training.run_folder import METRIC_COLUMNS, RunFolder
 
 
 def scalar_columns(row: Mapping[str, Any]) -> dict[str, float]:
@@ -47,8 +44,8 @@ class TensorBoard(Hook):
 
     @staticmethod
     def log_dir(run_dir: str | Path) -> Path:
-        """The event folder of the run folder ``run_dir``."""
-        return Path(run_dir) / TENSORBOARD_DIR
+        """The event folder of the run folder ``run_dir`` (:attr:`RunFolder.tensorboard_dir`)."""
+        return RunFolder(run_dir).tensorboard_dir
 
     def on_start(self, run: RunView) -> None:  # noqa: D102
         from tensorboard.summary.writer.event_file_writer import EventFileWriter

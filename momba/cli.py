@@ -261,7 +261,7 @@ def check_resume(args: argparse.Namespace) -> None:
         )
 
 
-def _summary(result) -> str:
+def summary(result) -> str:
     """The lines ``momba train`` prints for one finished run."""
     last = result.rows[-1] if result.rows else {}
     hv = last.get("hv", float("nan"))
@@ -336,7 +336,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         outs = [out] if args.seeds is None else seed_folders(out, seeds)
         results = entry.train_runs(config, seeds, outs, progress=progress, hooks=hooks)
     for result in results:
-        print(_summary(result))
+        print(summary(result))
     return 0
 
 

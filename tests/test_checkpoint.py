@@ -268,9 +268,9 @@ def session(config, out: Path, fault=None, restore: bool = False):
 
     if not restore:
         RunFolder(out).create(config.to_dict(), "test")
-    trainer = Trainer([config], [out], progress=False)
-    trainer.checkpoint_segment_rows = 32
-    trainer.checkpoint_fault = fault
+    trainer = Trainer(
+        [config], [out], progress=False, checkpoint_fault=fault, checkpoint_segment_rows=32
+    )
     if restore:
         trainer.restore(0)
     return trainer.run()[0]

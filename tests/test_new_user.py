@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 import momba.baselines
 import momba.envs
 import momba.training.loop as loop
-from momba.cli import _summary, flag_error, main
+from momba.cli import flag_error, main, summary
 from momba.config import Config
 from momba.envs import objective_names
 from momba.evaluation import (
@@ -447,7 +447,7 @@ def test_hv_zero_is_explained(tiny):
     rows = [{"step": 500, "hv": 0.0, "eum": 1.0, "cardinality": 2}]
     result = loop.TrainResult(tiny(), rows, front, {"total": 10}, Path("r"))
     assert "HV 0 (every point's jump return is <= 0, the reference point)  EUM 1" in (
-        _summary(result)
+        summary(result)
     )
 
 

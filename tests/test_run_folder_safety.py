@@ -109,7 +109,7 @@ class KilledError(Exception):
     pass
 
 
-def test_a_run_killed_before_its_first_scheduled_checkpoint_resumes(tiny, tmp_path, monkeypatch):
+def test_a_run_killed_before_its_first_scheduled_checkpoint_resumes(tiny, tmp_path):
     import warnings
 
     from momba.experiments.spec import Trial
@@ -129,10 +129,9 @@ def test_a_run_killed_before_its_first_scheduled_checkpoint_resumes(tiny, tmp_pa
             raise KilledError
 
     run = tmp_path / "run"
-    monkeypatch.setattr(Trainer, "checkpoint_fault", staticmethod(kill))
+    RunFolder(run).create(config.to_dict(), "test")
     with pytest.raises(KilledError):
-        train(config, run, progress=False)
-    monkeypatch.undo()
+        Trainer([config], [run], progress=False, checkpoint_fault=kill).run()
     folder = RunFolder(run)
     assert [r["step"] for r in folder.read_metrics()] == [0, 150]
     # not finished by its metrics alone: its agent is the step-0 checkpoint

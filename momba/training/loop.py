@@ -183,6 +183,11 @@ class Trainer:
         outs: one run folder per seed, or ``None`` to keep everything in memory.
         progress: show a tqdm progress bar.
         hooks: more :class:`momba.training.hooks.Hook` objects (e.g. TensorBoard logging).
+        checkpoint_fault: called at points of every checkpoint write
+            (:data:`~momba.training.checkpoint.FaultHook`); tests raise from it to inject
+            crashes. ``None``: no hook.
+        checkpoint_segment_rows: most rows per replay-buffer segment file
+            (:mod:`momba.training.checkpoint`).
     """
 
     def __init__(
@@ -191,6 +196,9 @@ class Trainer:
         outs: str | Path | None | list[str | Path | None] = None,
         progress: bool = True,
         hooks: Sequence[Hook] = (),
+        *,
+        checkpoint_fault: FaultHook | None = None,
+        checkpoint_segment_rows: int = SEGMENT_ROWS,
     ):
         configs = [configs] if isinstance(configs, Config) else list(configs)
         if not configs:
@@ -202,6 +210,8 @@ class Trainer:
         _same_run_but_seed(self.configs)
         self.config = c = self.configs[0]
         self.progress = progress
+        self.checkpoint_fault = checkpoint_fault
+        self.checkpoint_segment_rows = checkpoint_segment_rows
         # cheap checks first: nothing below may build an env or compile before they pass
         d = num_objectives(c.env_id, c.env_kwargs)
         check_num_preferences(c.eval_prefs, d, "eval_prefs", c.env_id)
@@ -241,12 +251,6 @@ class Trainer:
         return len(self.seeds)
 
     # ------------------------------------------------------------ checkpoint
-    #: Most rows per replay-buffer segment file; see :mod:`momba.training.checkpoint`.
-    checkpoint_segment_rows: int = SEGMENT_ROWS
-    #: Called at points of every checkpoint write (:data:`~momba.training.checkpoint.
-    #: FaultHook`); tests raise from it to inject crashes. ``None``: no hook.
-    checkpoint_fault: FaultHook | None = None
-
     def save(self, i: int) -> int:
         """Write seed ``i``'s checkpoint (valid at its episode boundary or at its end).
 

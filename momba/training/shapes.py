@@ -2,8 +2,9 @@
 
 :func:`env_dims` reads an MO-Gymnasium env's spaces; :func:`env_dimensions` builds the env
 to do so (and closes it); :func:`parameter_counts` counts an agent's trainable parameters
-from ``jax.eval_shape`` (nothing is computed or compiled). ``momba params`` prints them and
-a finished run's result reports them without building its agent.
+from ``jax.eval_shape`` (nothing is computed or compiled). :func:`parameter_report` is the
+text of ``momba params``, and a finished run's result reports them without building its
+agent.
 """
 
 from __future__ import annotations
@@ -92,3 +93,99 @@ def parameter_counts(agent_config: AgentConfig, dims: EnvDims) -> dict[str, int]
         counts["critic"] = counts["critics"] // reduced.num_critics
         _COUNT_CACHE[key] = counts
     return dict(_COUNT_CACHE[key])
+
+
+def _table(headers: list[str], rows: list[list[str]], markdown: bool) -> str:
+    """Rows as a Markdown pipe table or as aligned plain text (first column left-aligned)."""
+    if markdown:
+        align = ["---"] + ["---:"] * (len(headers) - 1)
+        lines = [headers, align, *rows]
+        return "\n".join("| " + " | ".join(cells) + " |" for cells in lines)
+    widths = [max(len(r[i]) for r in [headers, *rows]) for i in range(len(headers))]
+
+    def fmt(cells: list[str]) -> str:
+        first = cells[0].ljust(widths[0])
+        return "  ".join([first] + [c.rjust(w) for c, w in zip(cells[1:], widths[1:], strict=True)])
+
+    return "\n".join([fmt(headers), "  ".join("-" * w for w in widths), *map(fmt, rows)])
+
+
+def parameter_report(
+    env_ids: list[str] | None = None,
+    preset_names: list[str] | None = None,
+    markdown: bool = False,
+) -> str:
+    """The text of ``momba params``: totals per preset, a breakdown, the critic-size study.
+
+    Args:
+        env_ids: envs whose dimensions are used (default: the 7 momba tasks).
+        preset_names: presets to count (default: all).
+        markdown: Markdown tables instead of plain text.
+    """
+    from momba.config import CRITIC_SIZE_GRID, preset, presets
+    from momba.envs import MOMBA_ENV_IDS
+
+    env_ids = list(env_ids or MOMBA_ENV_IDS)
+    names = list(preset_names or presets())
+    configs = {name: preset(name).agent for name in names}
+    dims = {env_id: env_dimensions(env_id) for env_id in env_ids}
+    short = [e.removeprefix("momba/") for e in env_ids]
+
+    def n(value: int) -> str:
+        return f"{value:,}"
+
+    def heading(text: str) -> str:
+        return f"### {text}\n" if markdown else f"{text}\n{'=' * len(text)}"
+
+    out = [
+        heading("Environment dimensions"),
+        _table(
+            ["env", "observation", "action", "objectives"],
+            [[e, str(o), str(len(lo)), str(d)] for e, (o, lo, _, d) in dims.items()],
+            markdown,
+        ),
+        "",
+        heading("Trainable parameters per preset (actor + all critics + log alpha)"),
+        _table(
+            ["preset", *short],
+            [
+                [name, *(n(parameter_counts(configs[name], dims[e])["total"]) for e in env_ids)]
+                for name in names
+            ],
+            markdown,
+        ),
+    ]
+    rows = []
+    for name in [p for p in ("momba", "capql") if p in configs]:
+        for e, label in zip(env_ids, short, strict=True):
+            c = parameter_counts(configs[name], dims[e])
+            rows.append(
+                [label, name, *map(n, (c["actor"], c["critic"], c["critics"], c["alpha"]))]
+                + [n(c["total"])]
+            )
+    if rows:
+        out += [
+            "",
+            heading("Breakdown"),
+            _table(
+                ["env", "preset", "actor", "one critic", "critics", "log alpha", "total"],
+                rows,
+                markdown,
+            ),
+        ]
+    grid = [row for row in CRITIC_SIZE_GRID if row[3] in configs]
+    if grid:
+        out += [
+            "",
+            heading("Critic-size study: parameters of one critic"),
+            _table(
+                ["architecture / loss / width (preset)", *short],
+                [
+                    [f"{arch} / {loss} / {width} ({name})"]
+                    + [n(parameter_counts(configs[name], dims[e])["critic"]) for e in env_ids]
+                    for arch, loss, width, name in grid
+                ],
+                markdown,
+            ),
+        ]
+    return "\n".join(out)

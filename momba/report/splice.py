@@ -85,6 +85,29 @@ def per_step_section(root: str | Path, reference: str) -> list[str]:
     from momba.report.page import per_step_markdown
     from momba.report.tables import analyse
 
-    analysis = analyse(collect(root), reference=reference, reps=1)
+    collection = collect(root)
+    analysis = analyse(collection, reference=reference, reps=1)
     lines = "\n".join(per_step_markdown(analysis)[1:]).strip("\n").splitlines()
-    return lines
+    return [*lines, "", *provenance_lines(root)]
+
+
+def provenance_lines(root: str | Path) -> list[str]:
+    """A Markdown table of where each run folder under ``root`` was made.
+
+    One row per folder holding a ``config.json`` (sorted by path): its path under ``root``,
+    the commit it ran at, and the CPU (model, cores, the widest vector instruction set
+    among AVX-512 and AVX2), from the ``provenance`` record (``momba.provenance``).
+    """
+    import json
+
+    root = Path(root)
+    rows = ["| trial | commit | CPU |", "|---|---|---|"]
+    for config in sorted(root.rglob("config.json")):
+        record = json.loads(config.read_text()).get("provenance") or {}
+        git, cpu = record.get("git") or {}, record.get("cpu") or {}
+        features = cpu.get("features") or []
+        simd = "AVX-512" if "avx512f" in features else "AVX2" if "avx2" in features else "?"
+        commit = (git.get("commit") or "?")[:7] + (" (dirty)" if git.get("dirty") else "")
+        where = f"{cpu.get('model', '?')}, {cpu.get('cores', '?')} cores, {simd}"
+        rows.append(f"| `{config.parent.relative_to(root)}` | {commit} | {where} |")
+    return ["Where each trial was made (`config.json`'s provenance):", "", *rows]

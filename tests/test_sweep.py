@@ -166,9 +166,15 @@ def test_cpu_time_sweep():
         assert {t.config.env_id for t in sweep.trials} == envs
         assert {t.config.seed for t in sweep.trials} == {0, 1}
         budgets = {(t.config.label, t.config.algo, t.config.steps) for t in sweep.trials}
-        assert budgets == {("momba-fast", "momba", 20_000), ("capql-mb", "capql-mb", 100_000)}
+        assert budgets == {
+            ("momba-fast", "momba", 20_000),
+            ("capql-mb", "capql-mb", 100_000),
+            ("momba-fast-w64", "momba", 100_000),
+        }
         assert {t.config.eval_every for t in sweep.trials} == {5_000}
-        assert len(sweep.trials) == 2 * 3 * 2
+        assert len(sweep.trials) == 3 * 3 * 2
+        small = next(t.config.agent for t in sweep.trials if t.config.label == "momba-fast-w64")
+        assert (small.critic.width, small.batch_size, small.alpha_init) == (64, 128, 0.01)
     assert {(t.config.eval_prefs, t.config.eval_episodes) for t in full.trials} == {(100, 5)}
     assert {(t.config.eval_prefs, t.config.eval_episodes) for t in cpu.trials} == {(20, 2)}
     assert {t.config.checkpoint_every for t in cpu.trials} == {2_500}

@@ -507,53 +507,25 @@ class Trainer:
         without further checkpoints.
         """
         c, n = self.config, self.num_seeds
-        self.clock = Clock(self.wall_s, self.train_s)  # after any restore: the clock goes on
-        self.evaluator.recorders = [
-            EvaluationRecorder(
-                s.folder,
-                self.clock,
-                env_id=c.env_id,
-                label=f"{c.env_id}  seed {s.config.seed}",
-                rows=s.rows,
-                step=s.step,
-            )
-            for s in self.seeds
-        ]
-        self._obs = np.zeros((n, self.agent.obs_dim))
-        self._prefs = np.zeros((n, self.agent.reward_dim))
-        every = c.checkpoint_every
-        for s in self.seeds:
-            s.episode_over = True
-            s.next_checkpoint = (s.step // every + 1) * every
-        steps = np.array([s.step for s in self.seeds])
+        steps = self._begin()
         unfinished = [i for i in range(n) if steps[i] < c.steps]  # a finished seed keeps its own
         try:
             with contextlib.ExitStack() as closing:
                 for hook in self.hooks:
                     closing.callback(hook.close, self.view)
                     hook.on_start(self.view)
-                self._finite(list(range(n)))  # a restored state too: never train on a NaN
-                # a new run's initial state: a folder never holds evaluations it cannot resume
-                fresh = [i for i, s in enumerate(self.seeds) if s.checkpoint_step is None]
-                self._checkpoint([i for i in fresh if steps[i] == 0])
-                for i in range(n):
-                    if c.eval_at_start and steps[i] == 0 and not self.seeds[i].rows:
-                        self.evaluate(i)  # the untrained policy: the first point
-                while (todo := (steps < c.steps) & self._alive()).any():
+                self._start(steps)
+                while self.view.stop_reason is None and (todo := self._todo(steps)).any():
                     # lockstep: only the seeds at the lowest unfinished step move this tick
                     tick = Tick(active=todo & (steps == steps[todo].min()), steps=steps.copy())
-                    self._collect(tick)
+                    self._collect(tick)  # one env step each (a new episode first where one ended)
                     steps[tick.active] += 1
-                    self._learn(tick, steps)
-                    self._notify("on_step", tick.freeze())
+                    self._learn(tick, steps)  # utd updates; their metrics read and checked
+                    self._notify("on_step", tick.freeze())  # the hooks observe
                     for i in np.flatnonzero(tick.evaluate & self._alive()):
                         self.evaluate(i)
-                    boundary = tick.active & tick.done & (steps < c.steps)
-                    due = [i for i in np.flatnonzero(boundary) if self._due(i)]
-                    self._checkpoint(due)
-                    if self.view.stop_reason is not None:
-                        break
-                else:
+                    self._checkpoint(self._checkpoints_due(tick, steps))
+                if self.view.stop_reason is None:  # the end: every unfinished seed's last one
                     self._checkpoint([i for i in unfinished if self.seeds[i].diverged is None])
                 self._notify("on_end")
         finally:
@@ -574,10 +546,57 @@ class Trainer:
             for s in self.seeds
         ]
 
-    def _due(self, i: int) -> bool:
-        """Whether seed ``i`` (at an episode boundary) is due its next checkpoint."""
-        s = self.seeds[i]
-        return s.diverged is None and s.step >= s.next_checkpoint
+    def _begin(self) -> np.ndarray:
+        """This session's clock, recorders and loop bookkeeping; returns each seed's step."""
+        c, n = self.config, self.num_seeds
+        self.clock = Clock(self.wall_s, self.train_s)  # after any restore: the clock goes on
+        self.evaluator.recorders = [
+            EvaluationRecorder(
+                s.folder,
+                self.clock,
+                env_id=c.env_id,
+                label=f"{c.env_id}  seed {s.config.seed}",
+                rows=s.rows,
+                step=s.step,
+            )
+            for s in self.seeds
+        ]
+        self._obs = np.zeros((n, self.agent.obs_dim))
+        self._prefs = np.zeros((n, self.agent.reward_dim))
+        every = c.checkpoint_every
+        for s in self.seeds:
+            s.episode_over = True
+            s.next_checkpoint = (s.step // every + 1) * every
+        return np.array([s.step for s in self.seeds])
+
+    def _start(self, steps: np.ndarray) -> None:
+        """What comes before the first tick.
+
+        Check every state (a restored one too: never train on a NaN), checkpoint a new
+        run's initial state (so a folder never holds evaluations it cannot resume) and
+        evaluate the untrained policy (the first point).
+        """
+        n = self.num_seeds
+        self._finite(list(range(n)))
+        fresh = [i for i, s in enumerate(self.seeds) if s.checkpoint_step is None]
+        self._checkpoint([i for i in fresh if steps[i] == 0])
+        for i in range(n):
+            if self.config.eval_at_start and steps[i] == 0 and not self.seeds[i].rows:
+                self.evaluate(i)
+
+    def _todo(self, steps: np.ndarray) -> np.ndarray:
+        """``(N,)`` the seeds still to train: below ``steps`` and not diverged."""
+        return (steps < self.config.steps) & self._alive()
+
+    def _checkpoints_due(self, tick: Tick, steps: np.ndarray) -> list[int]:
+        """The seeds of ``tick`` at an episode boundary past their next checkpoint step."""
+        boundary = tick.active & tick.done & (steps < self.config.steps)
+        return [
+            int(i)
+            for i in np.flatnonzero(boundary)
+            if self.seeds[i].diverged is None
+            and self.seeds[i].step >= self.seeds[i].next_checkpoint
+        ]
 
 
 def train(

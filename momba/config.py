@@ -23,6 +23,7 @@ CriticLoss = Literal["ce", "mse"]
 CriticOutput = Literal["scalar", "vector"]
 PreferenceSampling = Literal["episode", "step"]
 DoubleQ = Literal["scalarised", "elementwise"]
+MatmulDtype = Literal["float32", "bfloat16"]
 
 
 class EnvKwargs(dict):
@@ -107,6 +108,12 @@ class AgentConfig:
         batch_size: transitions per gradient update.
         utd: gradient updates per environment step (run inside one jit).
         preference_sampling: draw ω once per ``episode`` or at every ``step``.
+        matmul_dtype: the element type of every dense layer's matmul inputs (actor and
+            critics, forward and backward): ``float32`` (the paper), or ``bfloat16``, the
+            inputs rounded to bfloat16 and their products summed in float32 (parameters,
+            optimiser and everything else stay float32). Faster on a CPU with AVX-512 BF16
+            (docs/agent.md, "Where the milliseconds of an update go"); opt-in, as its
+            learning is not benchmarked.
     """
 
     architecture: Architecture = "simba"
@@ -137,6 +144,7 @@ class AgentConfig:
     batch_size: int = 256
     utd: int = 1
     preference_sampling: PreferenceSampling = "episode"
+    matmul_dtype: MatmulDtype = "float32"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -263,6 +271,11 @@ class Config:
             raise ValueError(f"agent.gamma={a.gamma} is invalid; allowed: a number in [0, 1]")
         if not 0.0 < a.tau <= 1.0:
             raise ValueError(f"agent.tau={a.tau} is invalid; allowed: a number in (0, 1]")
+        if a.matmul_dtype not in typing.get_args(MatmulDtype):  # set in code, not parsed
+            raise ValueError(
+                f"agent.matmul_dtype={a.matmul_dtype!r} is invalid; allowed: "
+                f"{', '.join(typing.get_args(MatmulDtype))}"
+            )
         algorithm(self.algo)  # the registry's one-line error for an unknown algo
         if not self.label or any(c in self.label for c in "/\\"):
             raise ValueError(

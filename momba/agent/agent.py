@@ -115,6 +115,7 @@ class Agent:
             c.architecture,
             c.feature_norm,
             c.c_shift,
+            c.matmul_dtype,
         )
 
     @functools.cached_property
@@ -134,6 +135,7 @@ class Agent:
             c.architecture,
             c.feature_norm,
             c.c_shift,
+            c.matmul_dtype,
         )
 
     @property

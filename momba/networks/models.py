@@ -3,7 +3,8 @@
 Inputs are already normalised by the caller: the actor sees ``[x̂, ω]`` and
 each critic ``[x̂, a, ω]`` (``a`` in ``[-1, 1]``). ``architecture="simba"``
 builds SimbaV2 networks (feature and weight normalisation switchable);
-``"mlp"`` builds CAPQL's plain ReLU MLP of the same width and depth.
+``"mlp"`` builds CAPQL's plain ReLU MLP of the same width and depth. ``matmul_dtype`` is
+every dense layer's :func:`momba.networks.layers.matmul` ``dtype``.
 """
 
 from __future__ import annotations
@@ -12,22 +13,30 @@ import jax
 import jax.numpy as jnp
 from flax import linen as nn
 
-from momba.networks.layers import HyperHead, MLPTrunk, SimbaTrunk
+from momba.config import MatmulDtype
+from momba.networks.layers import HyperHead, MLPTrunk, SimbaTrunk, dense_dot_general
 
 #: log σ = LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN)/2 · (1 + tanh(raw)), i.e. −10 + 6(1 + tanh).
 LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
 
 
-def _trunk(architecture: str, width: int, blocks: int, c_shift: float, feature_norm: bool):
+def _trunk(
+    architecture: str,
+    width: int,
+    blocks: int,
+    c_shift: float,
+    feature_norm: bool,
+    matmul_dtype: MatmulDtype,
+):
     if architecture == "simba":
-        return SimbaTrunk(width, blocks, c_shift, feature_norm)
-    return MLPTrunk(width, blocks)
+        return SimbaTrunk(width, blocks, c_shift, feature_norm, matmul_dtype)
+    return MLPTrunk(width, blocks, matmul_dtype)
 
 
-def _head(architecture: str, width: int, features: int):
+def _head(architecture: str, width: int, features: int, matmul_dtype: MatmulDtype):
     if architecture == "simba":
-        return HyperHead(width, features)
-    return nn.Dense(features)
+        return HyperHead(width, features, matmul_dtype)
+    return nn.Dense(features, dot_general=dense_dot_general(matmul_dtype))
 
 
 class Actor(nn.Module):
@@ -39,12 +48,20 @@ class Actor(nn.Module):
     architecture: str = "simba"
     feature_norm: bool = True
     c_shift: float = 3.0
+    matmul_dtype: MatmulDtype = "float32"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:  # noqa: D102
-        z = _trunk(self.architecture, self.width, self.blocks, self.c_shift, self.feature_norm)(x)
-        mean = _head(self.architecture, self.width, self.action_dim)(z)
-        raw = _head(self.architecture, self.width, self.action_dim)(z)
+        z = _trunk(
+            self.architecture,
+            self.width,
+            self.blocks,
+            self.c_shift,
+            self.feature_norm,
+            self.matmul_dtype,
+        )(x)
+        mean = _head(self.architecture, self.width, self.action_dim, self.matmul_dtype)(z)
+        raw = _head(self.architecture, self.width, self.action_dim, self.matmul_dtype)(z)
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (1.0 + jnp.tanh(raw))
         return mean, log_std
 
@@ -62,14 +79,22 @@ class Critic(nn.Module):
     architecture: str = "simba"
     feature_norm: bool = True
     c_shift: float = 3.0
+    matmul_dtype: MatmulDtype = "float32"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:  # noqa: D102
-        z = _trunk(self.architecture, self.width, self.blocks, self.c_shift, self.feature_norm)(x)
+        z = _trunk(
+            self.architecture,
+            self.width,
+            self.blocks,
+            self.c_shift,
+            self.feature_norm,
+            self.matmul_dtype,
+        )(x)
         size = 1
         for n in self.output_shape:
             size *= n
-        out = _head(self.architecture, self.width, size)(z)
+        out = _head(self.architecture, self.width, size, self.matmul_dtype)(z)
         return out.reshape(*out.shape[:-1], *self.output_shape)
 
 
@@ -86,14 +111,21 @@ class CriticEnsemble(nn.Module):
     architecture: str = "simba"
     feature_norm: bool = True
     c_shift: float = 3.0
+    matmul_dtype: MatmulDtype = "float32"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:  # noqa: D102
+        in_axes = None
+        if self.matmul_dtype != "float32":
+            # One input copy per critic: the critics' first matmul is then a batched one
+            # whose result is row-major, as XLA CPU's bfloat16 matmuls need (float32 keeps
+            # the shared input, and its numbers).
+            x, in_axes = jnp.broadcast_to(x, (self.num_critics, *x.shape)), 0
         ensemble = nn.vmap(
             Critic,
             variable_axes={"params": 0},
             split_rngs={"params": True},
-            in_axes=None,
+            in_axes=in_axes,
             out_axes=0,
             axis_size=self.num_critics,
         )
@@ -104,4 +136,5 @@ class CriticEnsemble(nn.Module):
             self.architecture,
             self.feature_norm,
             self.c_shift,
+            self.matmul_dtype,
         )(x)

@@ -52,7 +52,7 @@ import numpy as np
 from momba.baselines.session import (
     BaselineRun,
     Trained,
-    count_params,
+    population_params,
     seeded_env,
 )
 from momba.baselines.utilities import (
@@ -519,13 +519,5 @@ def train(run: BaselineRun) -> Trained:
             print(f"step {dpmorl.num_timesteps}: {json.dumps(info)}")
         if recorder.evaluator.due(dpmorl.num_timesteps, last=recorder.last_step() or 0):
             evaluate()
-    per_policy = count_params(dpmorl.models[0].policy)
-    return Trained(
-        dpmorl.num_timesteps,
-        evaluate,
-        {
-            "per_policy": per_policy,
-            "policies": len(dpmorl.models),
-            "total": per_policy * len(dpmorl.models),
-        },
-    )
+    params = population_params(*(model.policy for model in dpmorl.models))
+    return Trained(dpmorl.num_timesteps, evaluate, params)

@@ -34,8 +34,8 @@ from momba.baselines.policies import population_policy
 from momba.baselines.session import (
     BaselineRun,
     Trained,
-    count_params,
     library_info,
+    population_params,
     seeded_env,
     split_options,
 )
@@ -336,13 +336,5 @@ def train(run: BaselineRun) -> Trained:
         agent.train(total_timesteps=config.steps, eval_env=eval_env, ref_point=origin)
     except _StopTrainingError:
         pass
-    per_policy = count_params(agent.agents[0].networks)
-    return Trained(
-        agent.global_step,
-        evaluate,
-        {
-            "per_policy": per_policy,
-            "policies": len(agent.agents),
-            "total": per_policy * len(agent.agents),
-        },
-    )
+    params = population_params(*(member.networks for member in agent.agents))
+    return Trained(agent.global_step, evaluate, params)

@@ -169,6 +169,19 @@ def count_params(*modules: Any) -> int:
     return int(sum(p.numel() for m in modules for p in m.parameters() if p.requires_grad))
 
 
+def population_params(*members: Any) -> dict[str, int]:
+    """Parameter counts of a population of equal torch policies (PGMORL, DPMORL).
+
+    Args:
+        members: each policy's torch modules (one member is counted, all are alike).
+
+    Returns:
+        ``per_policy``, ``policies`` (the population size) and ``total``.
+    """
+    per_policy = count_params(members[0])
+    return {"per_policy": per_policy, "policies": len(members), "total": per_policy * len(members)}
+
+
 def tick_on_update(agent: Any, recorder: Any, every: int = 100) -> None:
     """Move ``recorder``'s progress bar from inside ``agent.update`` every ``every`` steps.
 

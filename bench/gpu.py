@@ -151,7 +151,8 @@ def measure_training(steps: int, quick: bool, deadline: float) -> dict[str, Any]
     trainer = Trainer([config], [None], progress=False, hooks=[probe])
     t = time.perf_counter()
     result = trainer.run()[0]
-    cut, train_s = result.stopped is not None, trainer.train_s
+    cut = result.stopped is not None  # the budget ran out: no final evaluation row
+    train_s = trainer.train_s if cut else float(result.rows[-1]["train_s"])
     done = trainer.seeds[0].step
     sps = probe.steps_per_s
     return {

@@ -42,7 +42,7 @@ def test_quick_run_measures_every_n_and_the_training(gpu, tmp_path, capsys):
     assert printed.startswith("device: cpu (cpu, jax ") and "150 steps:" in printed
 
     # a budget spent before the first update: every N skipped, the training cut at once
-    record = gpu.main(["--quick", "--seeds", "1", "--budget-s", "1", "--out", str(out)])
+    record = gpu.main(["--quick", "--seeds", "1", "--budget-s", "0.001", "--out", str(out)])
     assert record["updates"] == [{"seeds": 1, "skipped": "budget"}]
     assert record["training"]["cut_by_budget"] and record["training"]["steps_done"] == 1
     assert "skipped (budget)" in capsys.readouterr().out

@@ -20,23 +20,18 @@ from momba.networks.layers import HyperHead, MLPTrunk, SimbaTrunk, dense_dot_gen
 LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
 
 
-def _trunk(
-    architecture: str,
-    width: int,
-    blocks: int,
-    c_shift: float,
-    feature_norm: bool,
-    matmul_dtype: MatmulDtype,
-):
-    if architecture == "simba":
-        return SimbaTrunk(width, blocks, c_shift, feature_norm, matmul_dtype)
-    return MLPTrunk(width, blocks, matmul_dtype)
+def _trunk(net: Actor | Critic):
+    """The trunk of ``net`` (its architecture, width, depth and normalisation settings)."""
+    if net.architecture == "simba":
+        return SimbaTrunk(net.width, net.blocks, net.c_shift, net.feature_norm, net.matmul_dtype)
+    return MLPTrunk(net.width, net.blocks, net.matmul_dtype)
 
 
-def _head(architecture: str, width: int, features: int, matmul_dtype: MatmulDtype):
-    if architecture == "simba":
-        return HyperHead(width, features, matmul_dtype)
-    return nn.Dense(features, dot_general=dense_dot_general(matmul_dtype))
+def _head(net: Actor | Critic, features: int):
+    """An output head of ``net`` with ``features`` outputs."""
+    if net.architecture == "simba":
+        return HyperHead(net.width, features, net.matmul_dtype)
+    return nn.Dense(features, dot_general=dense_dot_general(net.matmul_dtype))
 
 
 class Actor(nn.Module):
@@ -52,16 +47,9 @@ class Actor(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:  # noqa: D102
-        z = _trunk(
-            self.architecture,
-            self.width,
-            self.blocks,
-            self.c_shift,
-            self.feature_norm,
-            self.matmul_dtype,
-        )(x)
-        mean = _head(self.architecture, self.width, self.action_dim, self.matmul_dtype)(z)
-        raw = _head(self.architecture, self.width, self.action_dim, self.matmul_dtype)(z)
+        z = _trunk(self)(x)
+        mean = _head(self, self.action_dim)(z)
+        raw = _head(self, self.action_dim)(z)
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (1.0 + jnp.tanh(raw))
         return mean, log_std
 
@@ -83,18 +71,11 @@ class Critic(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:  # noqa: D102
-        z = _trunk(
-            self.architecture,
-            self.width,
-            self.blocks,
-            self.c_shift,
-            self.feature_norm,
-            self.matmul_dtype,
-        )(x)
+        z = _trunk(self)(x)
         size = 1
         for n in self.output_shape:
             size *= n
-        out = _head(self.architecture, self.width, size, self.matmul_dtype)(z)
+        out = _head(self, size)(z)
         return out.reshape(*out.shape[:-1], *self.output_shape)
 
 

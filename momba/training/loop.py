@@ -577,9 +577,13 @@ class Trainer:
         evaluate the untrained policy (the first point).
         """
         n = self.num_seeds
-        self._finite(list(range(n)))
-        fresh = [i for i, s in enumerate(self.seeds) if s.checkpoint_step is None]
-        self._checkpoint([i for i in fresh if steps[i] == 0])
+        new = [
+            i
+            for i, s in enumerate(self.seeds)
+            if s.checkpoint_step is None and steps[i] == 0 and s.folder is not None
+        ]
+        self._finite([i for i in range(n) if i not in new])  # _checkpoint checks the others
+        self._checkpoint(new)
         for i in range(n):
             if self.config.eval_at_start and steps[i] == 0 and not self.seeds[i].rows:
                 self.evaluate(i)

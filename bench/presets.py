@@ -26,7 +26,7 @@ import numpy as np
 from update import random_batch  # `python bench/presets.py`: bench/ itself is on sys.path
 
 from momba.agent import Agent, compiled
-from momba.config import override, preset
+from momba.config import Config, override, preset
 from momba.provenance import describe_machine
 from momba.training.shapes import env_dimensions
 
@@ -41,8 +41,8 @@ CANDIDATES = (
 )
 
 
-def candidate_config(spec: str):
-    """The :class:`momba.config.AgentConfig` of ``NAME[:key=value,...]``."""
+def candidate(spec: str) -> Config:
+    """The validated :class:`momba.config.Config` of ``NAME[:key=value,...]``."""
     name, _, rest = spec.partition(":")
     config = preset(name)
     for item in filter(None, rest.split(",")):
@@ -50,7 +50,7 @@ def candidate_config(spec: str):
         if not sep:
             raise ValueError(f"candidate {spec!r}: {item!r} is not key=value")
         config = override(config, key.strip(), value.strip())
-    return config.validate().agent
+    return config.validate()
 
 
 def main() -> None:
@@ -63,7 +63,7 @@ def main() -> None:
     obs_dim, low, high, d = env_dimensions(args.env)
     steps, agents = {}, {}
     for spec in args.candidates:
-        agent = Agent(candidate_config(spec), obs_dim, low, high, d)
+        agent = Agent(candidate(spec).agent, obs_dim, low, high, d)
         fn = compiled(agent)["train_step"]
         state = agent.init(0)
         batch = random_batch(agent, (agent.config.utd, agent.config.batch_size))

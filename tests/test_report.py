@@ -468,6 +468,7 @@ def test_report_against_training_time(timed, tmp_path, monkeypatch):
     assert "T = 1100 s (18.3 min), `momba-fast`'s last" in text and "T₀ = 600 s (10 min)" in text
     assert "`capql` seed 0: its last evaluation, at 600 s (10 min)" in text
     assert "`momba-fast` seed 1:" not in text  # seed 1 reaches T
+
     equal = {r["label"]: r for r in _csv(out / "tables" / "equal_time.csv")}
     assert float(equal["momba-fast"]["hv_at_common_mean"]) == pytest.approx(420.0)
     # the folders without train_s: one line naming a folder, left out, no crash
@@ -482,3 +483,30 @@ def test_report_against_training_time(timed, tmp_path, monkeypatch):
     assert not (tmp_path / "steps" / "tables" / "curves_train_s.csv").read_text()
     with pytest.raises(ValueError, match="--x 'time' is invalid; allowed: step, train_s"):
         write_report(timed, tmp_path / "bad", reference="capql", reps=REPS, x="time")
+
+
+def test_splice_with_x_train_s_writes_the_equal_time_tables(timed, tmp_path):
+    from momba.report.splice import marked, markers, report_section
+
+    command = f"momba report {timed} --reference capql --x train_s"
+    begin, end = markers(command)
+    doc = tmp_path / "doc.md"
+    doc.write_text(f"# Doc\n\n{begin}\n{end}\n")
+    parser = argparse.ArgumentParser(prog="momba")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    argv = ["report", str(timed), "--out", str(tmp_path / "r"), "--reps", str(REPS)]
+    splice = ["--reference", "capql", "--splice", str(doc)]
+    args = parser.parse_args([*argv, "--x", "train_s", *splice])
+    assert run(args) == 0
+    section = marked(doc, command)
+    text = "\n".join(section)
+    assert section[0].startswith("Which variant gives the better front for the same training")
+    assert "T = 1100 s (18.3 min), `momba-fast`'s last" in text
+    assert not [line for line in section if line.startswith("## ")]  # the doc's own heading
+    assert "equal_time.csv" not in text  # no link: the doc has no tables/ beside it
+    assert "Scores at each evaluation step" not in text  # --x train_s: the equal-time tables
+    assert section == report_section(timed, "capql", "train_s")
+    # the per-step command names other markers: the doc holds none of them
+    args = parser.parse_args([*argv, *splice])
+    with pytest.raises(ValueError, match="must hold the line '<!-- begin: momba report"):
+        run(args)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from momba.config import from_dict
-from momba.report.splice import marked, per_step_section
+from momba.report.splice import marked, report_section
 from momba.training.run_folder import RunFolder
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,7 +60,7 @@ def test_each_committed_trial_is_finished_small_and_traceable(folder):
 
 def test_the_docs_tables_are_what_the_committed_results_give():
     got = marked(DOC, COMMAND)
-    want = per_step_section(LEARNING, "capql-mb")
+    want = report_section(LEARNING, "capql-mb")
     assert got == want, f"docs/results.md is stale: run `{COMMAND} --splice docs/results.md`"
 
 

@@ -51,9 +51,10 @@ REPORT_FLAGS: tuple[Flag, ...] = (
     ),
     Flag(
         "--splice",
-        "also rewrite the per-step tables inside this Markdown file, between its lines "
-        "'<!-- begin: momba report RESULTS_ROOT --reference LABEL -->' and '<!-- end: ... -->' "
-        "(finished runs only; docs/results.md)",
+        "also rewrite the per-step tables (with --x train_s: the HV at equal training time) "
+        "inside this Markdown file, between its lines '<!-- begin: momba report RESULTS_ROOT "
+        "--reference LABEL [--x train_s] -->' and '<!-- end: ... -->' (finished runs only; "
+        "docs/results.md)",
         type=Path,
         metavar="DOC",
     ),
@@ -109,17 +110,18 @@ def run(args: argparse.Namespace) -> int:
     )
     print(page)
     if args.splice is not None:
-        from momba.report.splice import per_step_section, splice
+        from momba.report.splice import report_section, splice
 
-        section = per_step_section(args.root, args.reference)
+        section = report_section(args.root, args.reference, args.x)
         changed = splice(args.splice, _splice_command(args), section)
         print(f"{args.splice}: {'updated' if changed else 'already up to date'}")
     return 0
 
 
 def _splice_command(args: argparse.Namespace) -> str:
-    """The command a document's markers name: ``momba report ROOT --reference LABEL``."""
-    return f"momba report {args.root} --reference {args.reference}"
+    """The command a document's markers name: ``momba report ROOT --reference LABEL [--x X]``."""
+    x = "" if args.x == "step" else f" --x {args.x}"
+    return f"momba report {args.root} --reference {args.reference}{x}"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -395,9 +395,24 @@ def _seconds(x: float) -> str:
     return f"{_num(x)} s"
 
 
-def _equal_time_markdown(analysis: Analysis, rows: list[dict[str, Any]]) -> list[str]:
-    """The section "HV at equal training time": one table per task."""
+def equal_time_markdown(
+    analysis: Analysis, rows: list[dict[str, Any]] | None = None, table_link: bool = True
+) -> list[str]:
+    """The report's section "HV at equal training time", one table per task, as Markdown lines.
+
+    docs/results.md copies this section's output (without the link to its CSV table).
+
+    Args:
+        analysis: the analysed results root.
+        rows: :func:`equal_time_table` ``(analysis)`` (computed when ``None``).
+        table_link: whether the introduction links ``tables/equal_time.csv`` (the report's
+            own page does; a document elsewhere has no such file beside it).
+
+    Returns:
+        The section's parts (a table is one multi-line string), a blank line last.
+    """
     ref = analysis.reference
+    rows = equal_time_table(analysis) if rows is None else rows
     md = [
         "## HV at equal training time",
         "",
@@ -412,8 +427,8 @@ def _equal_time_markdown(analysis: Analysis, rows: list[dict[str, Any]]) -> list
         "columns compare every variant at T₀, the training time every seed of the task "
         "reached (the earliest last evaluation of any seed), where every value is "
         f"interpolated: the fair comparison per CPU-second. Ratios: the mean over seeds "
-        f"divided by the mean of `{ref}` at the same time. Table: "
-        "[equal_time.csv](tables/equal_time.csv).",
+        f"divided by the mean of `{ref}` at the same time."
+        + (" Table: [equal_time.csv](tables/equal_time.csv)." if table_link else ""),
         "",
     ]
     if not rows:
@@ -804,7 +819,7 @@ def _markdown(
         _aggregate_markdown(analysis, tables, figs, out),
         _per_task_markdown(analysis, tables),
         per_step_markdown(analysis, tables["per_step"]),
-        _equal_time_markdown(analysis, tables["equal_time"]),
+        equal_time_markdown(analysis, tables["equal_time"]),
         _curves_markdown(analysis, figs, out),
         _fronts_markdown(analysis, figs, out),
         _norm_ablation_markdown(analysis, tables, figs, out),

@@ -7,10 +7,13 @@ it::
     ...the section, written by the command...
     <!-- end: momba report results/learning --reference capql-mb -->
 
+(``--x train_s`` is part of the command where it is given.)
+
 :func:`splice` replaces what lies between them; :func:`marked` reads it back (the test of
-the committed results compares the two). The per-step section is
-:func:`momba.report.page.per_step_markdown` without its heading: means and ratios only, no
-bootstrap, so it is exactly reproducible from the run folders.
+the committed results compares the two). The section is :func:`report_section`: the
+per-step tables, or with ``--x train_s`` the HV at equal training time, without its
+heading: means and ratios only, no bootstrap, so it is exactly reproducible from the run
+folders.
 """
 
 from __future__ import annotations
@@ -74,20 +77,29 @@ def splice(document: str | Path, command: str, section: list[str]) -> bool:
     return True
 
 
-def per_step_section(root: str | Path, reference: str) -> list[str]:
-    """The per-step tables of the finished runs under ``root``, as a document's section.
+def report_section(root: str | Path, reference: str, x: str = "step") -> list[str]:
+    """The section of ``momba report ROOT --reference REFERENCE [--x X]`` a document keeps.
 
-    :func:`momba.report.page.per_step_markdown` of ``momba report ROOT --reference
-    REFERENCE`` without its ``##`` heading (the document has its own), trailing blank lines
-    dropped.
+    ``x="step"``: :func:`momba.report.page.per_step_markdown` (the scores at each evaluation
+    step); ``x="train_s"``: :func:`momba.report.page.equal_time_markdown` (HV at equal
+    training time). Either without its ``##`` heading (the document has its own), trailing
+    blank lines dropped, then :func:`provenance_lines`. Means and ratios only, no
+    bootstrap: exactly reproducible from the run folders.
+
+    Raises:
+        ValueError: one line, for an ``x`` outside :data:`momba.report.X_AXES` or a
+            ``reference`` that labels no finished run under ``root``.
     """
     from momba.report.collect import collect
-    from momba.report.page import per_step_markdown
+    from momba.report.page import equal_time_markdown, per_step_markdown
     from momba.report.tables import analyse
 
-    collection = collect(root)
-    analysis = analyse(collection, reference=reference, reps=1)
-    lines = "\n".join(per_step_markdown(analysis)[1:]).strip("\n").splitlines()
+    analysis = analyse(collect(root), reference=reference, reps=1, x=x)
+    if x == "step":
+        parts = per_step_markdown(analysis)
+    else:
+        parts = equal_time_markdown(analysis, table_link=False)
+    lines = "\n".join(parts[1:]).strip("\n").splitlines()
     return [*lines, "", *provenance_lines(root)]
 
 

@@ -1,4 +1,5 @@
-"""The committed results (results/learning): readable, complete, and what docs/results.md says."""
+"""The committed results (results/learning, results/cpu_time): complete, traceable, and what
+docs/results.md says."""
 
 from __future__ import annotations
 
@@ -9,48 +10,71 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from momba.config import from_dict
+from momba.config import Config
+from momba.experiments.spec import load_sweep
 from momba.report.splice import marked, report_section
-from momba.training.run_folder import RunFolder
+from momba.training.run_folder import RunFolder, config_difference
 
 ROOT = Path(__file__).resolve().parents[1]
-LEARNING = ROOT / "results" / "learning"
 DOC = ROOT / "docs" / "results.md"
-COMMAND = "momba report results/learning --reference capql-mb"
-#: What sweeps/learning.yaml's cpu scale sets, and so what every committed trial must hold.
-CPU_SCALE = {"steps": 20_000, "eval_every": 5_000, "eval_prefs": 20, "eval_episodes": 2}
+#: Each committed results root: the sweep file that made it (at ``--scale cpu``) and the
+#: command whose section docs/results.md keeps (``--x`` where the section is against time).
+COMMITTED = {
+    "learning": ("sweeps/learning.yaml", "step"),
+    "cpu_time": ("sweeps/cpu_time.yaml", "train_s"),
+}
+REFERENCE = "capql-mb"
 
 
-def trial_folders() -> list[Path]:
-    return sorted(p.parent for p in LEARNING.rglob("config.json"))
+def command(name: str) -> str:
+    x = COMMITTED[name][1]
+    return f"momba report results/{name} --reference {REFERENCE}" + (
+        "" if x == "step" else f" --x {x}"
+    )
+
+
+def sweep_trials(name: str) -> dict[Path, Config]:
+    """The trials of ``name``'s sweep file at the cpu scale, by folder under results/."""
+    sweep = load_sweep(ROOT / COMMITTED[name][0], "cpu", ROOT / "results" / name)
+    return {Path(t.folder).resolve(): t.config for t in sweep.trials}
+
+
+def trial_folders(name: str) -> list[Path]:
+    return sorted(p.parent for p in (ROOT / "results" / name).rglob("config.json"))
+
+
+def all_trials() -> list[tuple[str, Path]]:
+    return [(name, folder) for name in COMMITTED for folder in trial_folders(name)]
 
 
 def test_there_are_committed_trials():
-    assert trial_folders(), f"no trial under {LEARNING}"
+    assert trial_folders("learning"), "no trial under results/learning"
 
 
-@pytest.mark.parametrize("folder", trial_folders(), ids=lambda p: str(p.relative_to(LEARNING)))
-def test_each_committed_trial_is_finished_small_and_traceable(folder):
+@pytest.mark.parametrize(
+    ("name", "folder"),
+    all_trials(),
+    ids=[str(f.relative_to(ROOT / "results")) for _, f in all_trials()],
+)
+def test_each_committed_trial_is_finished_small_and_traceable(name, folder):
     run = RunFolder(folder)
     stored = json.loads(run.config_path.read_text())
-    config = from_dict(run.read_config())
-    for key, value in CPU_SCALE.items():
-        assert getattr(config, key) == value, key
-    assert folder.relative_to(LEARNING).parts == (
-        config.label,
-        config.env_id.replace("/", "-"),
-        f"seed_{config.seed}",
-    )
+    # a trial of the sweep file, at its folder, with that trial's config (the cpu scale)
+    config = sweep_trials(name).get(folder.resolve())
+    assert config is not None, f"{folder} is not a trial of {COMMITTED[name][0]} --scale cpu"
+    assert config_difference(run.read_config(), config) == {}
     git = stored["provenance"]["git"]
     assert re.fullmatch(r"[0-9a-f]{40}", git["commit"]) and git["dirty"] is False
     assert stored["provenance"]["cpu"]["model"]
     steps = [int(r["step"]) for r in run.read_metrics()]
-    assert steps == [0, 5_000, 10_000, 15_000, 20_000]
+    assert steps == list(range(0, config.steps + 1, config.eval_every))
     assert run.front_steps() == steps
     for step, row in zip(steps, run.read_metrics(), strict=True):
         front = run.read_front(step)
-        assert front["returns"].shape[0] == CPU_SCALE["eval_prefs"]
+        assert front["returns"].shape[0] == config.eval_prefs
         assert np.isfinite(row["hv"]) and row["hv"] >= 0
+        if COMMITTED[name][1] == "train_s":  # compared at equal training time: timed
+            assert np.isfinite(row["train_s"]) and row["train_s"] >= 0
     files = [p for p in folder.rglob("*") if p.is_file()]
     assert {p.name for p in files} <= {"config.json", "metrics.csv"} | {
         p.name for p in run.front_paths()
@@ -58,10 +82,11 @@ def test_each_committed_trial_is_finished_small_and_traceable(folder):
     assert sum(p.stat().st_size for p in files) < 200_000
 
 
-def test_the_docs_tables_are_what_the_committed_results_give():
-    got = marked(DOC, COMMAND)
-    want = report_section(LEARNING, "capql-mb")
-    assert got == want, f"docs/results.md is stale: run `{COMMAND} --splice docs/results.md`"
+@pytest.mark.parametrize("name", [n for n in COMMITTED if trial_folders(n)])
+def test_the_docs_tables_are_what_the_committed_results_give(name):
+    got = marked(DOC, command(name))
+    want = report_section(ROOT / "results" / name, REFERENCE, COMMITTED[name][1])
+    assert got == want, f"docs/results.md is stale: run `{command(name)} --splice docs/results.md`"
 
 
 def test_splice_rewrites_only_its_section(tmp_path):

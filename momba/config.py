@@ -106,7 +106,12 @@ class AgentConfig:
             ``target_entropy`` is ``None``: ``-1`` is SAC's and the paper's ``-|A|``,
             ``-0.5`` SimbaV2's ``-|A|/2``.
         batch_size: transitions per gradient update.
-        utd: gradient updates per environment step (run inside one jit).
+        utd: gradient updates per training step (run inside one jit).
+        update_every: environment steps per training step: one training step (of ``utd``
+            updates) runs at every step ``t`` (counted from 1) with ``t >= learning_starts``
+            and ``t % update_every == 0``, so ``utd / update_every`` updates per environment
+            step; 2 or more trades compute for samples (fewer updates per step), 1 is the
+            paper's.
         preference_sampling: draw ω once per ``episode`` or at every ``step``.
         matmul_dtype: the element type of every dense layer's matmul inputs (actor and
             critics, forward and backward): ``float32`` (the paper), or ``bfloat16``, the
@@ -143,6 +148,7 @@ class AgentConfig:
     target_entropy_per_action: float = -1.0
     batch_size: int = 256
     utd: int = 1
+    update_every: int = 1
     preference_sampling: PreferenceSampling = "episode"
     matmul_dtype: MatmulDtype = "float32"
 
@@ -248,6 +254,7 @@ class Config:
             "agent.num_critics": self.agent.num_critics,
             "agent.num_atoms": self.agent.num_atoms,
             "agent.utd": self.agent.utd,
+            "agent.update_every": self.agent.update_every,
         }
         for key, value in positive.items():
             if value <= 0:

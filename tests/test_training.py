@@ -255,3 +255,21 @@ def test_a_hook_stops_the_run_and_resume_finishes_it_identically(tiny, tmp_path)
     assert resumed.stopped is None
     assert comparable(resumed.rows) == comparable(reference.rows)
     np.testing.assert_array_equal(resumed.front.episode_returns, reference.front.episode_returns)
+
+
+def test_update_every_runs_a_train_step_every_kth_env_step(tiny):
+    from momba.training.loop import Trainer
+
+    trainer = Trainer(tiny(agent={"update_every": 3, "utd": 2}), progress=False)
+    result = trainer.run()[0]
+    # learning_starts 100, 400 steps: train steps at t = 102, 105, ..., 399 (100 of them),
+    # 2 updates each; the paper's update_every=1 would run t = 100..400, 301 train steps
+    assert int(np.asarray(trainer.state.updates).reshape(-1)[0]) == 2 * 100
+    # the evaluations at 200 and 400 (no train step there: 200 % 3, 400 % 3 != 0) carry the
+    # metrics of the update before them, read on the host
+    assert [r["step"] for r in result.rows] == [0, 200, 400]
+    for row in result.rows[1:]:
+        assert np.isfinite(row["critic_loss"]) and np.isfinite(row["alpha"])
+    error = r"^agent.update_every=0 is invalid; allowed: an integer > 0$"
+    with pytest.raises(ValueError, match=error):
+        tiny(agent={"update_every": 0}).validate()

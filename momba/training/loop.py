@@ -4,7 +4,8 @@
 the preference ω is drawn from Dirichlet(1) at episode start (or every step);
 the agent acts (uniformly at random for the first ``learning_starts`` steps);
 the raw transition goes to the replay buffer; the reward scaler sees the raw
-reward; then ``utd`` updates run inside one jitted ``lax.scan``.
+reward; then ``utd`` updates run inside one jitted ``lax.scan`` (at every
+``update_every``-th step).
 
 Randomness: the agent's PRNG key (actions, update noise) and one host NumPy
 generator (episode reset seeds, preferences, replay sampling) both derive from
@@ -20,7 +21,7 @@ import contextlib
 import dataclasses
 import sys
 import types
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -128,6 +129,7 @@ class _Seed:
     pref: np.ndarray | None = None
     episode_over: bool = True
     next_checkpoint: int = 0  # the step after which its next checkpoint is due
+    metrics: Mapping[str, Any] | None = None  # of the last train step it learned in (device)
 
 
 def _restored_train_s(meta: CheckpointMeta) -> float:
@@ -455,15 +457,18 @@ class Trainer:
         self.state = self.fns["observe_reward"](self.state, rewards, tick.done, tick.active)
 
     def _learn(self, tick: Tick, steps: np.ndarray) -> None:
-        """``utd`` updates of every active seed past ``learning_starts`` (one jitted call).
+        """``utd`` updates of every active seed due one (one jitted call).
 
-        Then every :data:`DIAGNOSTICS_EVERY` steps and before each evaluation the update's
-        metrics come to the host: its ``nonfinite`` code is checked, the rest becomes the
-        seed's ``last_train`` (the next row's training columns), and a saturated critic
-        target is warned of once per run.
+        A seed is due at step ``t >= learning_starts`` with ``t % update_every == 0``. Then
+        every :data:`DIAGNOSTICS_EVERY` steps and before each evaluation the metrics of the
+        seed's last update (this step's, or an earlier one with ``update_every > 1``) come
+        to the host: its ``nonfinite`` code is checked, the rest becomes the seed's
+        ``last_train`` (the next row's training columns), and a saturated critic target is
+        warned of once per run.
         """
         c, a = self.config, self.config.agent
-        tick.learn = learn = tick.active & (steps >= c.learning_starts)
+        due = (steps >= c.learning_starts) & (steps % a.update_every == 0)
+        tick.learn = learn = tick.active & due
         if learn.any():
             batches = [
                 s.buffer.sample(a.utd, a.batch_size) if learn[i] else None
@@ -476,17 +481,20 @@ class Trainer:
             self.state, tick.metrics = self.fns["train_step"](
                 self.state, stacked, None if learn.all() else learn
             )
+            for i in np.flatnonzero(learn):
+                self.seeds[i].metrics = tick.metrics
         for i in np.flatnonzero(tick.active):
             s = self.seeds[i]
             s.step, s.obs, s.episode_over = int(steps[i]), tick.next_obs[i], bool(tick.done[i])
         tick.evaluate = tick.active & self.evaluator.due(steps)
-        tick.read = learn & (tick.evaluate | (steps % DIAGNOSTICS_EVERY == 0))
+        updated = np.array([s.metrics is not None for s in self.seeds])
+        tick.read = tick.active & updated & (tick.evaluate | (steps % DIAGNOSTICS_EVERY == 0))
         for i in np.flatnonzero(tick.read):
-            s = self.seeds[i]
-            if code := int(tick.metrics["nonfinite"][i]):
+            s, metrics = self.seeds[i], self.seeds[i].metrics
+            if code := int(metrics["nonfinite"][i]):
                 self._stop(i, s.step, ", ".join(nonfinite_names(code)) + " (from the update)")
                 continue
-            s.last_train = {k: float(tick.metrics[k][i]) for k in TRAIN_COLUMNS}
+            s.last_train = {k: float(metrics[k][i]) for k in TRAIN_COLUMNS}
             if not s.saturation_warned and a.critic_loss == "ce":
                 if (message := saturation_warning(s.last_train, a.v_min, a.v_max)) is not None:
                     s.saturation_warned = True

@@ -188,6 +188,30 @@ def test_cpu_time_sweep():
     assert len(mine) == 6 and all(t.config == fast[t.id] for t in mine)
 
 
+def test_cpu_screen_sweep_shares_cpu_time_trials():
+    screen = load_sweep(REPO / "sweeps/cpu_screen.yaml", scale="cpu")
+    assert {(t.config.env_id, t.config.seed) for t in screen.trials} == {("momba/Hopper-v4", 0)}
+    budgets = {t.config.label: t.config.steps for t in screen.trials}
+    assert budgets == {
+        "momba-fast": 20_000,
+        "capql-mb": 100_000,
+        "momba-fast-w64": 100_000,
+        "momba-fast-w128": 60_000,
+        "momba-fast-ue4": 80_000,
+    }
+    agents = {t.config.label: t.config.agent for t in screen.trials}
+    assert (agents["momba-fast-w128"].critic.width, agents["momba-fast-w128"].batch_size) == (
+        128,
+        128,
+    )
+    assert agents["momba-fast-ue4"].update_every == 4
+    assert agents["momba-fast-ue4"].critic == agents["momba-fast"].critic
+    # the shared trials are cpu_time's, config for config: a finished folder serves both
+    cpu_time = {t.id: t.config for t in load_sweep(REPO / "sweeps/cpu_time.yaml", "cpu").trials}
+    shared = [t for t in screen.trials if t.id in cpu_time]
+    assert len(shared) == 3 and all(t.config == cpu_time[t.id] for t in shared)
+
+
 @pytest.mark.parametrize("path", PAPER_SWEEPS, ids=[p.stem for p in PAPER_SWEEPS])
 def test_shipped_sweeps_expand(path):
     full, cpu = load_sweep(path), load_sweep(path, scale="cpu")

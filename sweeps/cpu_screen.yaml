@@ -4,7 +4,7 @@
 # two are then confirmed on the learning benchmark's three tasks at 2 seeds (cpu_time.yaml).
 # Only Walker2d, Hopper and HalfCheetah may be tuned on: Ant, Swimmer, Humanoid and
 # Hopper-v3 are the check.
-#   momba sweep sweeps/cpu_screen.yaml --scale cpu   # 5 trials, one at a time: about 2 h
+#   momba sweep sweeps/cpu_screen.yaml --scale cpu   # 6 trials, one at a time: about 2.5 h
 #   momba report runs/cpu_screen-cpu --x train_s --reference capql-mb
 # The first three variants are cpu_time.yaml's trials on Hopper-v4 seed 0 (the same configs):
 # a finished folder of either sweep may be copied into the other's root and is skipped there.
@@ -22,6 +22,9 @@ variants:                  # each variant's own budget: about equal training tim
   - {preset: momba-fast, label: momba-fast-w128, set: {agent.critic.width: 128, agent.batch_size: 128}, steps: 60000}
   # momba-fast's networks, one training step every 4 env steps: about 0.26x
   - {preset: momba-fast, label: momba-fast-ue4, set: {agent.update_every: 4}, steps: 80000}
+  # momba-fast with bf16 matmul inputs (1.3-1.5x faster per update on AVX-512 BF16): does it
+  # learn as well as fp32 at equal steps (20k, against momba-fast), and win per second?
+  - {preset: momba-fast, label: momba-fast-bf16, set: {agent.matmul_dtype: bfloat16}, steps: 20000}
 set:                       # SPEC §4's 100 preferences x 5 episodes, every 5k steps
   eval_every: 5000
   eval_prefs: 100

@@ -198,6 +198,7 @@ def test_cpu_screen_sweep_shares_cpu_time_trials():
         "momba-fast-w64": 100_000,
         "momba-fast-w128": 60_000,
         "momba-fast-ue4": 80_000,
+        "momba-fast-bf16": 20_000,
     }
     agents = {t.config.label: t.config.agent for t in screen.trials}
     assert (agents["momba-fast-w128"].critic.width, agents["momba-fast-w128"].batch_size) == (
@@ -206,6 +207,7 @@ def test_cpu_screen_sweep_shares_cpu_time_trials():
     )
     assert agents["momba-fast-ue4"].update_every == 4
     assert agents["momba-fast-ue4"].critic == agents["momba-fast"].critic
+    assert agents["momba-fast-bf16"].matmul_dtype == "bfloat16"
     # the shared trials are cpu_time's, config for config: a finished folder serves both
     cpu_time = {t.id: t.config for t in load_sweep(REPO / "sweeps/cpu_time.yaml", "cpu").trials}
     shared = [t for t in screen.trials if t.id in cpu_time]

@@ -17,17 +17,18 @@ from momba.training.run_folder import RunFolder, config_difference
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "results.md"
-#: Each committed results root: the sweep file that made it (at ``--scale cpu``) and the
-#: command whose section docs/results.md keeps (``--x`` where the section is against time).
+#: Each committed results root: the sweep file that made it (at ``--scale cpu``) and the axes
+#: (``momba report --x``) of the sections docs/results.md keeps of it.
 COMMITTED = {
-    "learning": ("sweeps/learning.yaml", "step"),
-    "cpu_time": ("sweeps/cpu_time.yaml", "train_s"),
+    "learning": ("sweeps/learning.yaml", ("step",)),
+    "cpu_screen": ("sweeps/cpu_screen.yaml", ("train_s", "step")),
+    "cpu_time": ("sweeps/cpu_time.yaml", ("train_s",)),
 }
 REFERENCE = "capql-mb"
 
 
-def command(name: str) -> str:
-    x = COMMITTED[name][1]
+def command(name: str, x: str) -> str:
+    """The command whose section of docs/results.md shows ``results/NAME`` against ``x``."""
     return f"momba report results/{name} --reference {REFERENCE}" + (
         "" if x == "step" else f" --x {x}"
     )
@@ -73,7 +74,7 @@ def test_each_committed_trial_is_finished_small_and_traceable(name, folder):
         front = run.read_front(step)
         assert front["returns"].shape[0] == config.eval_prefs
         assert np.isfinite(row["hv"]) and row["hv"] >= 0
-        if COMMITTED[name][1] == "train_s":  # compared at equal training time: timed
+        if "train_s" in COMMITTED[name][1]:  # compared at equal training time: timed
             assert np.isfinite(row["train_s"]) and row["train_s"] >= 0
     files = [p for p in folder.rglob("*") if p.is_file()]
     assert {p.name for p in files} <= {"config.json", "metrics.csv"} | {
@@ -82,11 +83,13 @@ def test_each_committed_trial_is_finished_small_and_traceable(name, folder):
     assert sum(p.stat().st_size for p in files) < 200_000
 
 
-@pytest.mark.parametrize("name", [n for n in COMMITTED if trial_folders(n)])
-def test_the_docs_tables_are_what_the_committed_results_give(name):
-    got = marked(DOC, command(name))
-    want = report_section(ROOT / "results" / name, REFERENCE, COMMITTED[name][1])
-    assert got == want, f"docs/results.md is stale: run `{command(name)} --splice docs/results.md`"
+@pytest.mark.parametrize(
+    ("name", "x"), [(n, x) for n, (_, axes) in COMMITTED.items() if trial_folders(n) for x in axes]
+)
+def test_the_docs_tables_are_what_the_committed_results_give(name, x):
+    cmd = command(name, x)
+    want = report_section(ROOT / "results" / name, REFERENCE, x)
+    assert marked(DOC, cmd) == want, f"docs/results.md is stale: run `{cmd} --splice docs/results.md`"
 
 
 def test_splice_rewrites_only_its_section(tmp_path):

@@ -89,7 +89,7 @@ def test_each_committed_trial_is_finished_small_and_traceable(name, folder):
 def test_the_docs_tables_are_what_the_committed_results_give(name, x):
     cmd = command(name, x)
     want = report_section(ROOT / "results" / name, REFERENCE, x)
-    assert marked(DOC, cmd) == want, f"docs/results.md is stale: run `{cmd} --splice {DOC.name}`"
+    assert marked(DOC, cmd) == want, f"{DOC} is stale: run `{cmd} --splice {DOC}`"
 
 
 def test_splice_rewrites_only_its_section(tmp_path):

@@ -14,7 +14,11 @@ target at most 1.03) and the divergence guard's finiteness check (the
 without them (XLA drops what no output needs) is timed interleaved with the
 real one in the same process, and the ratios are printed.
 
-    python bench/train_loop.py [--env momba/Hopper-v4] [--steps 300]
+    python bench/train_loop.py [--env momba/Hopper-v4] [--steps 300] [--candidate SPEC]
+
+``--candidate`` is a config as ``bench/presets.py`` names one (``NAME[:key=value,...]``,
+default ``momba``, the paper's agent), e.g.
+``momba-fast:agent.critic.width=64,agent.batch_size=128``.
 """
 
 from __future__ import annotations
@@ -25,8 +29,8 @@ import time
 
 import jax
 import numpy as np
+from presets import candidate  # `python bench/train_loop.py`: bench/ itself is on sys.path
 
-from momba.config import Config
 from momba.provenance import describe_machine
 from momba.training.loop import Trainer
 
@@ -66,10 +70,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="momba/Hopper-v4")
     parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--candidate", default="momba", help="NAME[:key=value,...] (presets.py)")
     args = parser.parse_args()
     print(describe_machine())
     warmup = 64
-    config = Config(
+    config = dataclasses.replace(
+        candidate(args.candidate),
         env_id=args.env,
         steps=warmup + args.steps,
         learning_starts=warmup,
@@ -79,7 +85,7 @@ def main() -> None:
         checkpoint_every=10**9,
         eval_at_start=False,
     )
-    print(f"devices: {jax.devices()}  env: {args.env}")
+    print(f"devices: {jax.devices()}  env: {args.env}  candidate: {args.candidate}")
     # warm-up run: compiles every function (cached per agent for the timed run)
     Trainer(dataclasses.replace(config, steps=warmup + 8), progress=False).run()
 

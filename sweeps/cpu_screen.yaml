@@ -6,7 +6,7 @@
 # Hopper-v3 are the check.
 #   momba sweep sweeps/cpu_screen.yaml --scale cpu   # 6 trials, one at a time: about 2.5 h
 #   momba report runs/cpu_screen-cpu --x train_s --reference capql-mb
-# momba-fast, capql-mb, momba-fast-w128 and momba-fast-ue4 are cpu_time.yaml's trials on
+# momba-fast, capql-mb, momba-fast-w64 and momba-fast-w128 are cpu_time.yaml's trials on
 # Hopper-v4 seed 0 (the same configs): a finished folder of either sweep may be copied into
 # the other's root and is skipped there.
 name: cpu_screen

@@ -25,7 +25,7 @@ variants:                  # each variant's own budget: no scale below sets step
   # screen on Hopper-v4 seed 0 (HV at the training time every candidate reached, docs/agent.md
   # "A CPU preset"), each with about capql-mb's training time for its 100k steps
   - {preset: momba-fast, label: momba-fast-w128, set: {agent.critic.width: 128, agent.batch_size: 128}, steps: 60000}
-  - {preset: momba-fast, label: momba-fast-ue4, set: {agent.update_every: 4}, steps: 80000}
+  - {preset: momba-fast, label: momba-fast-w64, set: {agent.critic.width: 64, agent.batch_size: 128}, steps: 100000}
 set:                       # SPEC §4's 100 preferences x 5 episodes, every 5k steps
   eval_every: 5000
   eval_prefs: 100

@@ -170,14 +170,14 @@ def test_cpu_time_sweep():
             ("momba-fast", "momba", 20_000),
             ("capql-mb", "capql-mb", 100_000),
             ("momba-fast-w128", "momba", 60_000),
-            ("momba-fast-ue4", "momba", 80_000),
+            ("momba-fast-w64", "momba", 100_000),
         }
         assert {t.config.eval_every for t in sweep.trials} == {5_000}
         assert len(sweep.trials) == 3 * 4 * 2
         small = next(t.config.agent for t in sweep.trials if t.config.label == "momba-fast-w128")
         assert (small.critic.width, small.batch_size, small.alpha_init) == (128, 128, 0.01)
-        fewer = next(t.config.agent for t in sweep.trials if t.config.label == "momba-fast-ue4")
-        assert (fewer.update_every, fewer.critic.width, fewer.batch_size) == (4, 256, 256)
+        tiny = next(t.config.agent for t in sweep.trials if t.config.label == "momba-fast-w64")
+        assert (tiny.critic.width, tiny.batch_size, tiny.update_every) == (64, 128, 1)
     assert {(t.config.eval_prefs, t.config.eval_episodes) for t in full.trials} == {(100, 5)}
     assert {(t.config.eval_prefs, t.config.eval_episodes) for t in cpu.trials} == {(20, 2)}
     assert {t.config.checkpoint_every for t in cpu.trials} == {2_500}
@@ -211,7 +211,7 @@ def test_cpu_screen_sweep_shares_cpu_time_trials():
     assert agents["momba-fast-ue4"].update_every == 4
     assert agents["momba-fast-ue4"].critic == agents["momba-fast"].critic
     assert agents["momba-fast-bf16"].matmul_dtype == "bfloat16"
-    # the shared trials (all but w64 and bf16) are cpu_time's, config for config
+    # the shared trials (all but ue4 and bf16) are cpu_time's, config for config
     cpu_time = {t.id: t.config for t in load_sweep(REPO / "sweeps/cpu_time.yaml", "cpu").trials}
     shared = [t for t in screen.trials if t.id in cpu_time]
     assert len(shared) == 4 and all(t.config == cpu_time[t.id] for t in shared)

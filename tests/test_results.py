@@ -1,5 +1,5 @@
-"""The committed results (results/learning, results/cpu_time): complete, traceable, and what
-docs/results.md says."""
+"""The committed results (results/learning, results/cpu_screen, results/cpu_time): complete,
+traceable, and what docs/results.md says."""
 
 from __future__ import annotations
 

@@ -6,6 +6,14 @@ UTD 1 and UTD 8 (8 updates in one lax.scan), counts the matmul FLOPs of one
 update analytically, measures the fp32 matmul peak in the same process, and
 prints achieved GFLOP/s and the ratio to the matmul floor (FLOPs / peak).
 
+A second floor answers how much of the gap is the matmuls themselves: every ``dot_general``
+of the traced update (its own shapes, layouts and dimension numbers, the backward pass's
+included, scan lengths counted) is run on random inputs in one jit of matmuls only, and the
+update is also given as a ratio to that time. The first floor assumes every product runs at
+the peak of one large square-ish chain; the second is what XLA's kernels reach at the
+update's own shapes, so ``update / own-shape floor`` is the share of the non-matmul work
+(normalisations, the C51 projection, Adam, dispatch).
+
     python bench/update.py [--repeats 30]
 """
 
@@ -13,8 +21,10 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import jax
+import jax.extend.core as jax_core
 import jax.numpy as jnp
 import numpy as np
 
@@ -65,6 +75,71 @@ def matmul_peak(repeats: int = 20) -> float:
         chain(x).block_until_ready()
         best = min(best, time.perf_counter() - t)
     return 16 * 2 * 256 * 1024 * 1024 / best / 1e9
+
+
+def update_dots(fn, *args) -> list[tuple[Any, Any, dict[str, Any]]]:
+    """Every ``dot_general`` that ``fn(*args)`` traces to, with its operands' avals.
+
+    Walks the jaxpr and the jaxprs in its equations' parameters (jit, scan, custom VJPs,
+    cond branches); a dot inside a ``scan`` of length L is listed L times.
+
+    Returns:
+        ``(lhs aval, rhs aval, params)`` per dot, ``params`` the equation's own
+        (``dimension_numbers``, ``precision``, ``preferred_element_type``, ...).
+    """
+    found: list[tuple[Any, Any, dict[str, Any]]] = []
+
+    def walk(jaxpr, times: int) -> None:
+        for eqn in jaxpr.eqns:
+            if eqn.primitive.name == "dot_general":
+                lhs, rhs = (v.aval for v in eqn.invars)
+                found.extend([(lhs, rhs, dict(eqn.params))] * times)
+            scan = eqn.primitive.name == "scan"
+            inner = times * int(eqn.params["length"]) if scan else times
+            for sub in jax_core.jaxprs_in_params(eqn.params):
+                walk(sub, inner)
+
+    walk(jax.make_jaxpr(fn)(*args).jaxpr, 1)
+    return found
+
+
+def _dot_macs(lhs, rhs, params: dict[str, Any]) -> int:
+    """Multiply-accumulates of one ``dot_general``: batch x M x N x K."""
+    (contracting, _), (batch, _) = params["dimension_numbers"]
+    k = int(np.prod([lhs.shape[i] for i in contracting]))
+    b = int(np.prod([lhs.shape[i] for i in batch]))
+    return int(np.prod(lhs.shape)) * int(np.prod(rhs.shape)) // (k * b)
+
+
+def time_dots(dots: list[tuple[Any, Any, dict[str, Any]]], repeats: int) -> float:
+    """Median ms of one jit that computes every dot of ``dots`` on its own random inputs."""
+    rng = np.random.default_rng(0)
+    inputs = [
+        tuple(jnp.asarray(rng.normal(size=a.shape), a.dtype) for a in (lhs, rhs))
+        for lhs, rhs, _ in dots
+    ]
+    params = [p for _, _, p in dots]
+
+    @jax.jit
+    def matmuls(inputs):
+        return [
+            jax.lax.dot_general(
+                a,
+                b,
+                p["dimension_numbers"],
+                precision=p.get("precision"),
+                preferred_element_type=p.get("preferred_element_type"),
+            )
+            for (a, b), p in zip(inputs, params, strict=True)
+        ]
+
+    jax.block_until_ready(matmuls(inputs))
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(matmuls(inputs))
+        times.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(times))
 
 
 def random_batch(agent: Agent, shape: tuple[int, ...], seed: int = 0) -> Batch:
@@ -143,6 +218,17 @@ def main() -> None:
                 f"achieved {flops / ms / 1e6:6.1f} GFLOP/s  floor {floor_ms:.2f} ms  "
                 f"ratio to floor {ms / floor_ms:.2f}x"
             )
+            if utd == 1:
+                state = agent.init(0)
+                batch = random_batch(agent, (1, agent.config.batch_size))
+                dots = update_dots(agent.train_step, state, batch)
+                own_ms = time_dots(dots, args.repeats)
+                traced = sum(2 * _dot_macs(lhs, rhs, p) for lhs, rhs, p in dots)
+                print(
+                    f"{'':22s} its {len(dots)} dots alone (own shapes, one jit): {own_ms:.2f} ms "
+                    f"= {own_ms / floor_ms:.2f}x the peak floor ({traced / 1e9:.2f} GFLOP traced); "
+                    f"update / own-shape floor {ms / own_ms:.2f}x"
+                )
 
 
 if __name__ == "__main__":

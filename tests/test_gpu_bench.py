@@ -99,3 +99,33 @@ def test_budget_guard_and_table_without_measuring(gpu):
     assert lines[5].split() == ["4", "skipped", "(budget)"]
     assert "cut by the budget at step 12000: 210.0 steps/s learning" in lines[6]
     assert lines[7] == "total 470 s of a 480 s budget"
+
+
+def test_update_dots_trace_every_matmul_of_the_update_and_time_them(monkeypatch):
+    """bench/update.py's own-shape floor: the traced dots' FLOPs are the analytic count's.
+
+    ``update_flops`` counts forward, backward (2x) and target passes by hand; the traced
+    dots add the C51 projection's one product and lack the unneeded input gradient of each
+    network's first layer, so the two agree to well under 1 %. A UTD-2 step (a scan of
+    length 2) traces every dot twice.
+    """
+    import dataclasses
+
+    monkeypatch.syspath_prepend(str(ROOT))
+    from bench.gpu import QUICK_AGENT
+    from bench.update import _dot_macs, random_batch, time_dots, update_dots, update_flops
+    from momba.agent import Agent
+
+    def agent(utd):
+        config = dataclasses.replace(QUICK_AGENT, utd=utd)
+        return Agent(config, 11, (-1.0,) * 3, (1.0,) * 3, 2)
+
+    one, two = agent(1), agent(2)
+    b = one.config.batch_size
+    dots = update_dots(one.train_step, one.init(0), random_batch(one, (1, b)))
+    traced = sum(2 * _dot_macs(lhs, rhs, p) for lhs, rhs, p in dots)
+    assert traced == pytest.approx(update_flops(one), rel=0.01)
+    assert traced != update_flops(one)  # traced, not the analytic formula again
+    twice = update_dots(two.train_step, two.init(0), random_batch(two, (2, b)))
+    assert len(twice) == 2 * len(dots)
+    assert time_dots(dots[:4], repeats=2) > 0

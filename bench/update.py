@@ -103,12 +103,16 @@ def update_dots(fn, *args) -> list[tuple[Any, Any, dict[str, Any]]]:
     return found
 
 
-def _dot_macs(lhs, rhs, params: dict[str, Any]) -> int:
-    """Multiply-accumulates of one ``dot_general``: batch x M x N x K."""
-    (contracting, _), (batch, _) = params["dimension_numbers"]
-    k = int(np.prod([lhs.shape[i] for i in contracting]))
-    b = int(np.prod([lhs.shape[i] for i in batch]))
-    return int(np.prod(lhs.shape)) * int(np.prod(rhs.shape)) // (k * b)
+def traced_flops(dots: list[tuple[Any, Any, dict[str, Any]]]) -> int:
+    """Matmul FLOPs of ``dots`` (:func:`update_dots`): 2 x batch x M x N x K per dot."""
+
+    def macs(lhs, rhs, params: dict[str, Any]) -> int:
+        (contracting, _), (batch, _) = params["dimension_numbers"]
+        k = int(np.prod([lhs.shape[i] for i in contracting]))
+        b = int(np.prod([lhs.shape[i] for i in batch]))
+        return int(np.prod(lhs.shape)) * int(np.prod(rhs.shape)) // (k * b)
+
+    return sum(2 * macs(lhs, rhs, p) for lhs, rhs, p in dots)
 
 
 def time_dots(dots: list[tuple[Any, Any, dict[str, Any]]], repeats: int) -> float:
@@ -223,7 +227,7 @@ def main() -> None:
                 batch = random_batch(agent, (1, agent.config.batch_size))
                 dots = update_dots(agent.train_step, state, batch)
                 own_ms = time_dots(dots, args.repeats)
-                traced = sum(2 * _dot_macs(lhs, rhs, p) for lhs, rhs, p in dots)
+                traced = traced_flops(dots)
                 print(
                     f"{'':22s} its {len(dots)} dots alone (own shapes, one jit): {own_ms:.2f} ms "
                     f"= {own_ms / floor_ms:.2f}x the peak floor ({traced / 1e9:.2f} GFLOP traced); "

@@ -113,7 +113,7 @@ def test_update_dots_trace_every_matmul_of_the_update_and_time_them(monkeypatch)
 
     monkeypatch.syspath_prepend(str(ROOT))
     from bench.gpu import QUICK_AGENT
-    from bench.update import _dot_macs, random_batch, time_dots, update_dots, update_flops
+    from bench.update import random_batch, time_dots, traced_flops, update_dots, update_flops
     from momba.agent import Agent
 
     def agent(utd):
@@ -123,7 +123,7 @@ def test_update_dots_trace_every_matmul_of_the_update_and_time_them(monkeypatch)
     one, two = agent(1), agent(2)
     b = one.config.batch_size
     dots = update_dots(one.train_step, one.init(0), random_batch(one, (1, b)))
-    traced = sum(2 * _dot_macs(lhs, rhs, p) for lhs, rhs, p in dots)
+    traced = traced_flops(dots)
     assert traced == pytest.approx(update_flops(one), rel=0.01)
     assert traced != update_flops(one)  # traced, not the analytic formula again
     twice = update_dots(two.train_step, two.init(0), random_batch(two, (2, b)))

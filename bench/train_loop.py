@@ -32,6 +32,7 @@ import numpy as np
 from presets import candidate  # `python bench/train_loop.py`: bench/ itself is on sys.path
 
 from momba.provenance import describe_machine
+from momba.training.allocator import default_freed_memory, keep_freed_memory
 from momba.training.loop import Trainer
 
 #: The metrics of an update before the critic diagnostics existed.
@@ -125,12 +126,21 @@ def main() -> None:
     trainer = Trainer(config, progress=False)
     result = trainer.run()[0]
     loop_ms = 1e3 / result.rows[-1]["sps"]
+    # (d) the same loop under glibc's default allocator (the Trainer keeps freed memory)
+    trainer = Trainer(config, progress=False)
+    default_freed_memory()
+    default_ms = 1e3 / trainer.run()[0].rows[-1]["sps"]
+    keep_freed_memory()
     # the first `warmup` steps are random (no update): remove their update-free share
     expected_ms = (warmup * env_ms + args.steps * (env_ms + update_ms)) / (warmup + args.steps)
     print(f"update (train_step, UTD {config.agent.utd}): {update_ms:7.2f} ms")
     print(f"env step + explore:                {env_ms:7.2f} ms")
     print(f"training loop per step:            {loop_ms:7.2f} ms  (expected {expected_ms:.2f})")
     print(f"ratio loop / (update + env):       {loop_ms / expected_ms:7.3f}")
+    print(
+        f"loop under glibc's default allocator: {default_ms:.2f} ms per step; freed memory "
+        f"kept (as training runs) / default: {loop_ms / default_ms:.3f}"
+    )
     print(
         f"update: all checks {cost['full']:.2f} ms, without the guard {cost['no_guard']:.2f} ms, "
         f"without guard and diagnostics {cost['plain']:.2f} ms (interleaved, same process)"

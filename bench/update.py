@@ -14,6 +14,11 @@ the peak of one large square-ish chain; the second is what XLA's kernels reach a
 update's own shapes, so ``update / own-shape floor`` is the share of the non-matmul work
 (normalisations, the C51 projection, Adam, dispatch).
 
+UTD 1 is timed twice in one process: under glibc's default allocator, which hands the
+step's ≈ 34 MB of scratch back to the kernel after every call, and with freed memory kept
+(:mod:`momba.training.allocator`, as the training loop runs); the ratio is printed. The
+other lines are timed as training runs.
+
     python bench/update.py [--repeats 30]
 """
 
@@ -31,6 +36,7 @@ import numpy as np
 from momba.agent import Agent, Batch, compiled, compiled_seeds, stack_states
 from momba.config import AgentConfig
 from momba.provenance import describe_machine
+from momba.training.allocator import default_freed_memory, keep_freed_memory
 
 DIMS = {"momba/Hopper-v4": (11, 3, 2), "momba/HalfCheetah-v4": (17, 6, 2)}
 
@@ -203,6 +209,15 @@ def time_update(agent: Agent, repeats: int, seeds: int | None = None) -> float:
     return 1e3 * float(np.median(times)) / c.utd
 
 
+def scratch_mb(agent: Agent) -> float:
+    """MB of scratch memory XLA allocates for one call of the single-seed train step."""
+    c = agent.config
+    state = agent.init(0)
+    batch = random_batch(agent, (c.utd, c.batch_size))
+    compiled_step = jax.jit(agent.train_step, donate_argnums=0).lower(state, batch).compile()
+    return compiled_step.memory_analysis().temp_size_in_bytes / 1e6
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
@@ -215,7 +230,17 @@ def main() -> None:
         for utd in (1, 8):
             agent = Agent(AgentConfig(utd=utd), obs_dim, (-1.0,) * act_dim, (1.0,) * act_dim, d)
             flops = update_flops(agent)
+            if utd == 1:  # the same step under glibc's default allocator, then as training runs
+                default_freed_memory()
+                ms_default = time_update(agent, args.repeats)
+                keep_freed_memory()
             ms = time_update(agent, max(3, args.repeats // utd))
+            if utd == 1:
+                print(
+                    f"{env_id:22s} UTD 1, glibc's default allocator: {ms_default:7.2f} ms/update; "
+                    f"freed memory kept (momba.training.allocator, as training runs): {ms:.2f} ms "
+                    f"= {ms / ms_default:.3f}x; scratch {scratch_mb(agent):.1f} MB per call"
+                )
             floor_ms = 1e3 * flops / (peak * 1e9)
             print(
                 f"{env_id:22s} UTD {utd}: {ms:7.2f} ms/update  {flops / 1e9:.2f} GFLOP/update  "

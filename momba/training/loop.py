@@ -37,6 +37,7 @@ from momba.envs import make_batched_env, make_env, num_objectives
 from momba.envs.interface import INTERFACE_KEY, EnvInterface, env_interface
 from momba.evaluation import FrontEvaluation
 from momba.evaluation.preferences import check_num_preferences
+from momba.training.allocator import keep_freed_memory
 from momba.training.checkpoint import (
     SEGMENT_ROWS,
     CheckpointMeta,
@@ -217,6 +218,7 @@ class Trainer:
         # cheap checks first: nothing below may build an env or compile before they pass
         d = num_objectives(c.env_id, c.env_kwargs)
         check_num_preferences(c.eval_prefs, d, "eval_prefs", c.env_id)
+        keep_freed_memory()  # the train step's 34 MB scratch is re-mmapped per call otherwise
         self.env = make_batched_env(c.env_id, len(configs), env_kwargs=c.env_kwargs)
         probe = make_env(c.env_id, c.env_kwargs)
         self.agent = build_agent(c, probe)

@@ -13,7 +13,7 @@ from conftest import tiny_config
 from momba.training.allocator import default_freed_memory, keep_freed_memory
 
 pytestmark = pytest.mark.skipif(
-    not sys.platform.startswith("linux") or not default_freed_memory(),
+    not sys.platform.startswith("linux") or not hasattr(ctypes.CDLL(None), "mallopt"),
     reason="glibc's mallopt only",
 )
 PAGE = resource.getpagesize()

@@ -17,13 +17,14 @@ pytestmark = pytest.mark.skipif(
     reason="glibc's mallopt only",
 )
 PAGE = resource.getpagesize()
+BLOCK = 40 << 20  #: bytes of the malloc test block: above glibc's 32 MB mmap ceiling
 
 
 def faults() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
-def malloc_faults(size: int = 40 << 20, cycles: int = 4) -> float:
+def malloc_faults(size: int = BLOCK, cycles: int = 4) -> float:
     """Page faults per malloc / fill / free cycle of ``size`` bytes, after one warm-up."""
     libc = ctypes.CDLL(None)
     libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
@@ -50,7 +51,7 @@ def test_a_40_mb_block_is_mapped_anew_by_default_and_reused_when_kept():
         kept = malloc_faults()
     finally:
         keep_freed_memory()  # the state the training loop leaves a process in
-    pages = (40 << 20) / PAGE
+    pages = BLOCK / PAGE
     assert default > 0.9 * pages  # glibc's 32 MB mmap ceiling: every cycle faults it in
     assert kept < 0.01 * pages
 
@@ -59,24 +60,23 @@ def test_the_training_loop_keeps_freed_memory():
     from momba.training.loop import Trainer
 
     default_freed_memory()
-    assert malloc_faults() > 0.9 * (40 << 20) / PAGE
+    assert malloc_faults() > 0.9 * BLOCK / PAGE
     Trainer(tiny_config(steps=10), None, progress=False)
-    assert malloc_faults() < 0.01 * (40 << 20) / PAGE
+    assert malloc_faults() < 0.01 * BLOCK / PAGE
 
 
 # about 25 s (the paper-size agent's init and compile)
 @pytest.mark.slow
 def test_the_paper_size_train_step_stops_faulting_its_scratch_in(monkeypatch):
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent.parent))
-    from bench.update import random_batch
+    from bench.update import random_batch, scratch_mb
     from momba.agent import Agent, compiled
     from momba.config import AgentConfig
 
     agent = Agent(AgentConfig(), 11, (-1.0,) * 3, (1.0,) * 3, 2)  # Hopper's dimensions
     batch = random_batch(agent, (agent.config.utd, agent.config.batch_size))
     state = [agent.init(0)]
-    lowered = jax.jit(agent.train_step, donate_argnums=0).lower(state[0], batch)
-    scratch = lowered.compile().memory_analysis().temp_size_in_bytes
+    scratch = 1e6 * scratch_mb(agent)  # the donated step's scratch, as bench/update.py prints
     assert scratch > 32e6  # above glibc's mmap ceiling (with the state donated, as trained)
     step = compiled(agent)["train_step"]
 

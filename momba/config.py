@@ -516,6 +516,18 @@ _CAPQL: dict[str, Any] = {
 #: benchmark's cells.
 _MOMBA_FAST: dict[str, Any] = {"agent.alpha_init": 0.01}
 
+#: Beyond the paper (docs/agent.md, "A CPU preset: the per-second search"): momba-fast with a
+#: 128-wide critic and batch 128, so a training step costs ≈ 0.28x momba-fast's on a 2-core
+#: CPU. Found by measurement: screened on Hopper-v4 seed 0 among five candidates, then
+#: confirmed on Walker2d, Hopper and HalfCheetah at 2 seeds against the other finalist
+#: (critic width 64): at equal training time its HV was 1.64x / 4.32x / 3.66x capql-mb's
+#: (mean 3.21x, against 2.81x for width 64). Give it ≈ 3x momba-fast's steps for the same time.
+_MOMBA_CPU: dict[str, Any] = {
+    **_MOMBA_FAST,
+    "agent.critic.width": 128,
+    "agent.batch_size": 128,
+}
+
 #: The MLP cells of the critic-loss ablation (Fig. "critic scaling"): CAPQL's 2x256 MLP
 #: actor; the MLP critic's default width 1024 has about Momba's critic parameters.
 _MLP: dict[str, Any] = {
@@ -545,6 +557,11 @@ _PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
         "Momba whose entropy bonus fits the critic's support from the start: alpha0 0.01 "
         "instead of 0.2 (beyond the paper, docs/agent.md)",
         _MOMBA_FAST,
+    ),
+    "momba-cpu": (
+        "momba-fast with a 128-wide critic and batch 128: the best front per CPU-second "
+        "found on a 2-core CPU (beyond the paper, docs/agent.md)",
+        _MOMBA_CPU,
     ),
     "capql": (
         "CAPQL baseline: MLP 2x256, MSE vector critic, new preference per step, fixed alpha 0.2",

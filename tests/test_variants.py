@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import re
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -28,6 +29,7 @@ from momba.config import (
     AgentConfig,
     Config,
     config_keys,
+    from_dict,
     override,
     preset,
     presets,
@@ -41,6 +43,7 @@ from momba.training.run_folder import TRAIN_COLUMNS
 
 ENV_ID = "momba/Hopper-v4"  # untrained policies fall within tens of steps: fast evaluations
 DOCS = Path(__file__).resolve().parents[1] / "docs"
+RESULTS = DOCS.parent / "results"
 FAST = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
 TINY = {
     "agent.actor": {"width": 8, "blocks": 0},
@@ -257,6 +260,8 @@ def test_all_eight_normalisation_combinations_are_presets():
         ("utd-2", {"agent.utd"}),
         ("utd-8", {"agent.utd"}),
         ("pref-step", {"agent.preference_sampling"}),
+        ("momba-fast", {"agent.alpha_init"}),
+        ("momba-cpu", {"agent.alpha_init", "agent.critic.width", "agent.batch_size"}),
         ("simba-w64", {"agent.critic.width"}),
         ("simba-mse-w512", {"agent.critic_loss", "agent.critic.width"}),
         ("mlp-ce", {"agent.architecture", "agent.actor.width", "agent.critic.width"}),
@@ -268,6 +273,18 @@ def test_all_eight_normalisation_combinations_are_presets():
 )
 def test_a_preset_changes_exactly_what_it_names(name, fields):
     assert changed(name) == fields
+
+
+def test_momba_cpu_is_the_agent_the_confirmation_ran():
+    """momba-cpu is the confirmed winner of issue 23's search, field for field: the agent in
+    every committed config.json of sweeps/cpu_time.yaml's momba-fast-w128 trials."""
+    trials = sorted((RESULTS / "cpu_time" / "momba-fast-w128").glob("*/seed_*/config.json"))
+    assert len(trials) == 6  # Walker2d, Hopper, HalfCheetah x 2 seeds
+    cpu = preset("momba-cpu")
+    assert (cpu.agent.critic.width, cpu.agent.batch_size, cpu.agent.alpha_init) == (128, 128, 0.01)
+    for path in trials:
+        ran = from_dict(json.loads(path.read_text())["config"])
+        assert ran.agent == cpu.agent, path
 
 
 def test_critic_size_grid_widths():

@@ -24,6 +24,8 @@ variants:                  # each variant's own budget: no scale below sets step
   # the per-second candidates (issue 23 item 4): the best two of sweeps/cpu_screen.yaml's
   # screen on Hopper-v4 seed 0 (HV at the training time every candidate reached, docs/agent.md
   # "A CPU preset"), each with about capql-mb's training time for its 100k steps
+  # momba-fast-w128 won the confirmation and is now the momba-cpu preset (same agent config;
+  # kept spelt out here so that the committed results keep their label)
   - {preset: momba-fast, label: momba-fast-w128, set: {agent.critic.width: 128, agent.batch_size: 128}, steps: 60000}
   - {preset: momba-fast, label: momba-fast-w64, set: {agent.critic.width: 64, agent.batch_size: 128}, steps: 100000}
 set:                       # SPEC §4's 100 preferences x 5 episodes, every 5k steps

@@ -320,7 +320,10 @@ def test_tasks_chunk_each_cell_s_seeds_and_scale_resources(tmp_path):
     ("change", "message"),
     [
         ({"sedes": 2}, "unknown key 'sedes' in sweep file s.yaml; allowed: name, description"),
-        ({"variants": ["mombaa"]}, "unknown preset 'mombaa'; allowed: momba, momba-fast, capql"),
+        (
+            {"variants": ["mombaa"]},
+            "unknown preset 'mombaa'; allowed: momba, momba-fast, momba-cpu, capql",
+        ),
         ({"variants": [{"preset": "momba", "lr": 1}]}, "unknown key 'lr' in variants[0]"),
         ({"variants": ["momba", "momba"]}, "variants share the label 'momba'"),
         ({"set": {"seed": 1}}, "'seed' is set by the sweep itself; use seeds:"),

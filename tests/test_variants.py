@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import re
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -39,7 +38,7 @@ from momba.evaluation import evaluate_front
 from momba.networks import HYPER_KERNEL
 from momba.networks.layers import SimbaTrunk
 from momba.training.loop import Trainer, build_agent
-from momba.training.run_folder import TRAIN_COLUMNS
+from momba.training.run_folder import TRAIN_COLUMNS, RunFolder
 
 ENV_ID = "momba/Hopper-v4"  # untrained policies fall within tens of steps: fast evaluations
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -283,7 +282,7 @@ def test_momba_cpu_is_the_agent_the_confirmation_ran():
     cpu = preset("momba-cpu")
     assert (cpu.agent.critic.width, cpu.agent.batch_size, cpu.agent.alpha_init) == (128, 128, 0.01)
     for path in trials:
-        ran = from_dict(json.loads(path.read_text())["config"])
+        ran = from_dict(RunFolder(path.parent).read_config())
         assert ran.agent == cpu.agent, path
 
 

@@ -288,6 +288,25 @@ def test_per_step_section_is_the_reports(results, report):
     table = [line for line in text.splitlines() if line.startswith("| `momba` | 1000 |")]
     assert len(table) == 2  # one row per task at the final step of the reference
     assert "| 1.00 |" in table[0]  # the reference's ratio to itself
+    # the digest above the tables: each variant's HV ratio at the reference's last step
+    digest = text.split("\n\n### ")[0].splitlines()
+    header = next(line for line in digest if line.startswith("| task |"))
+    names = [c.strip() for c in header.strip("|").split("|")]
+    cells = {}
+    for line in digest[digest.index(header) + 2 :]:
+        if not line.startswith("|"):
+            break
+        row = dict(zip(names, (c.strip() for c in line.strip("|").split("|")), strict=True))
+        cells[row["task"]] = row
+    assert set(cells) == {ENV_A, ENV_B}
+    assert (
+        cells[ENV_B]["step"] == "1000" and cells[ENV_B]["`momba` seeds"] == "2"
+    )  # seed 2 unfinished
+    assert cells[ENV_B]["`capql`"] == "0.40 (2)"  # mean(0.3, 0.5) x ref over the ref's mean
+    assert cells[ENV_A]["`capql`"] == "–"  # capql did not run on ENV_A
+    assert cells[ENV_A]["`simba-w64`"] == cells[ENV_B]["`simba-w64`"] == "0.60 (2)"
+    assert cells[ENV_A]["`no-fn`"] == "0.70 (2)"  # mean(0.69, 0.71)
+    assert "`momba`" not in names  # the reference is the denominator, not a column
 
 
 def test_report_is_deterministic(results, report):

@@ -625,6 +625,50 @@ def _per_task_markdown(analysis: Analysis, tables: dict[str, list[dict[str, Any]
     return md
 
 
+def last_step_markdown(analysis: Analysis, rows: list[dict[str, Any]]) -> list[str]:
+    """The per-step tables' digest: each variant's HV ratio at the reference's last step.
+
+    One row per task: the last step the reference variant evaluated there, its number of
+    seeds, and for every other variant its ``hv_ratio`` at that step (mean HV over its
+    seeds over the reference's mean, :func:`per_step_table`) with its number of seeds, or
+    ``–`` where it has no finished run evaluated at that step. ``[]`` when no task has
+    the reference.
+
+    Args:
+        analysis: the analysed results root.
+        rows: :func:`per_step_table` ``(analysis)``.
+    """
+    ref = analysis.reference
+    labels = [
+        label
+        for label in analysis.labels
+        if label != ref and any(r["label"] == label for r in rows)
+    ]
+    table = []
+    for env in analysis.collection.env_ids:
+        ref_steps = [r["step"] for r in rows if r["env_id"] == env and r["label"] == ref]
+        if not ref_steps:
+            continue
+        last = max(ref_steps)
+        at = {r["label"]: r for r in rows if r["env_id"] == env and r["step"] == last}
+        cells = [env, str(last), str(at[ref]["num_seeds"])]
+        for label in labels:
+            r = at.get(label)
+            ok = r is not None and r["hv_ratio"] != ""
+            cells.append(f"{r['hv_ratio']:.2f} ({r['num_seeds']})" if ok else "–")
+        table.append(cells)
+    if not table or not labels:
+        return []
+    headers = ["task", "step", f"`{ref}` seeds", *(f"`{label}`" for label in labels)]
+    return [
+        f"HV over `{ref}`'s at the last step `{ref}` evaluated on each task (the mean over "
+        "seeds over the mean over seeds; the number of seeds in brackets):",
+        "",
+        _md_table(headers, table),
+        "",
+    ]
+
+
 def per_step_markdown(analysis: Analysis, rows: list[dict[str, Any]] | None = None) -> list[str]:
     """The report's "Scores at each evaluation step" section, as Markdown lines.
 
@@ -646,6 +690,7 @@ def per_step_markdown(analysis: Analysis, rows: list[dict[str, Any]] | None = No
         f"Mean over seeds (each seed's value in brackets) and the ratio of that mean to "
         f"`{ref}`'s mean at the same step, at every step all seeds of a variant evaluated.",
         "",
+        *last_step_markdown(analysis, rows_all),
     ]
     for env in col.env_ids:
         rows = []

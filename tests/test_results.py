@@ -1,5 +1,5 @@
-"""The committed results (results/learning, results/cpu_screen, results/cpu_time): complete,
-traceable, and what docs/results.md says."""
+"""The committed results (results/learning, results/cpu_screen, results/cpu_time,
+results/past_the_trap): complete, traceable, and what docs/results.md says."""
 
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ COMMITTED = {
     "learning": ("sweeps/learning.yaml", ("step",)),
     "cpu_screen": ("sweeps/cpu_screen.yaml", ("train_s", "step")),
     "cpu_time": ("sweeps/cpu_time.yaml", ("train_s",)),
+    "past_the_trap": ("sweeps/past_the_trap.yaml", ("step",)),
 }
 REFERENCE = "capql-mb"
 

@@ -632,7 +632,7 @@ def last_step_markdown(analysis: Analysis, rows: list[dict[str, Any]]) -> list[s
     seeds, and for every other variant its ``hv_ratio`` at that step (mean HV over its
     seeds over the reference's mean, :func:`per_step_table`) with its number of seeds, or
     ``–`` where it has no finished run evaluated at that step. ``[]`` when no task has
-    the reference.
+    the reference or no other variant has a row.
 
     Args:
         analysis: the analysed results root.

@@ -360,20 +360,51 @@ def test_dry_run_prints_trials_and_bad_files_exit_2(tmp_path, capsys):
     trial_lines = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
     assert "4 trials" in out and "4 new" in out and len(trial_lines) == 4
     assert all(line.startswith("capql/") for line in trial_lines)
-    sub = load_sweep(path, root=tmp_path / "r").only(["capql"])
+    sub = load_sweep(path, root=tmp_path / "r").select(variants=["capql"])
     full = load_sweep(path, root=tmp_path / "r")
     assert sub.trials == [t for t in full.trials if t.config.label == "capql"]  # same order
     assert cli("sweep", str(path), "--dry-run", "--only", "capql,mlp") == 2
     err = capsys.readouterr().err.strip()
-    assert (
-        err
-        == "momba sweep: error: --only 'mlp' is not a variant of sweep tiny; allowed: momba, capql"
-    )
+    assert err == "momba sweep: error: --only 'mlp' is not in sweep tiny; allowed: momba, capql"
     assert cli("sweep", str(path), "--dry-run", "--only", ",") == 2
-    assert "--only names no variant; allowed: momba, capql" in capsys.readouterr().err
+    assert "--only names nothing; allowed: momba, capql" in capsys.readouterr().err
     bad = write_yaml(tmp_path / "bad.yaml", {**TINY, "variants": ["nope"]})
     assert cli("sweep", str(bad), "--dry-run") == 2
     assert "momba sweep: error: variants[0]: unknown preset 'nope'" in capsys.readouterr().err
+
+
+def test_select_by_env_and_seed_keeps_the_full_sweeps_trials(tmp_path, capsys):
+    path = write_yaml(tmp_path / "s.yaml", {**TINY, "seeds_per_trial": 2})
+    full = load_sweep(path, root=tmp_path / "r")
+    sub = full.select(envs=["momba/HalfCheetah-v4"], seeds=[1])
+    assert [t.id for t in sub.trials] == [
+        "momba/momba-HalfCheetah-v4/seed_1",
+        "capql/momba-HalfCheetah-v4/seed_1",
+    ]
+    assert all(t in full.trials for t in sub.trials)  # same configs and folders
+    # momba trains seeds together: seed 1 alone is now a task of its own
+    assert [len(task) for task in full.tasks if task[0].config.label == "momba"] == [2, 2]
+    assert [[t.config.seed for t in task] for task in sub.tasks] == [[1], [1]]
+    argv = ("sweep", str(path), "--root", str(tmp_path / "r"), "--dry-run")
+    assert cli(*argv, "--envs", "momba/Walker2d-v4", "--seeds", "0-1", "--only", "capql") == 0
+    out = capsys.readouterr().out
+    trial_lines = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
+    assert trial_lines == ["capql/momba-Walker2d-v4/seed_0", "capql/momba-Walker2d-v4/seed_1"]
+    assert not (tmp_path / "r").exists()
+    for flag, value, message in (
+        (
+            "--envs",
+            "momba/Hopper-v4",
+            "--envs 'momba/Hopper-v4' is not in sweep tiny; "
+            "allowed: momba/Walker2d-v4, momba/HalfCheetah-v4",
+        ),
+        ("--seeds", "1,5", "--seeds 5 is not in sweep tiny; allowed: 0, 1"),
+        ("--seeds", "-1", "--seeds='-1' is invalid; allowed: a count (10)"),
+        ("--envs", " , ", "--envs names nothing; allowed: momba/Walker2d-v4"),
+    ):
+        assert cli(*argv, flag, value) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("momba sweep: error: " + message) and "\n" not in err
 
 
 # ------------------------------------------------------------------ on Ray

@@ -43,6 +43,18 @@ SWEEP_FLAGS: tuple[Flag, ...] = (
         "momba-fast,capql-mb); the same command without --only later runs the rest",
         metavar="LABELS",
     ),
+    Flag(
+        "--envs",
+        "run only the trials of these env ids (comma-separated, e.g. "
+        "momba/Swimmer-v4,momba/Hopper-v3)",
+        metavar="IDS",
+    ),
+    Flag(
+        "--seeds",
+        "run only the trials of these seeds ('1', '0,3' or '5-9'); seeds that "
+        "seeds_per_trial would train together are then trained apart (same to rounding)",
+        metavar="SEEDS",
+    ),
     Flag("--dry-run", "print the trials and their state; run nothing", action="store_true"),
     Flag(
         "--no-compile-cache",
@@ -101,15 +113,26 @@ def dry_run(sweep) -> str:
     return "\n".join(lines)
 
 
+def _names(value: str | None) -> list[str] | None:
+    """A comma-separated flag's names (``None`` when the flag was not given)."""
+    if value is None:
+        return None
+    return [name.strip() for name in value.split(",") if name.strip()]
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``momba sweep`` with parsed arguments; returns the exit status."""
+    from momba.config import parse_seeds
     from momba.experiments.spec import load_sweep
     from momba.experiments.sweep import execute
 
     try:
         sweep = load_sweep(args.sweep_file, scale=args.scale, root=args.root)
-        if args.only is not None:
-            sweep = sweep.only([label.strip() for label in args.only.split(",") if label.strip()])
+        sweep = sweep.select(
+            variants=_names(args.only),
+            envs=_names(args.envs),
+            seeds=None if args.seeds is None else parse_seeds(args.seeds, "--seeds"),
+        )
         if args.dry_run:
             print(dry_run(sweep))
             return 0

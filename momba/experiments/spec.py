@@ -153,28 +153,58 @@ class Sweep:
         """The variants' labels, in the sweep file's order."""
         return list(dict.fromkeys(t.config.label for t in self.trials))
 
-    def only(self, labels: Sequence[str]) -> Sweep:
-        """The same sweep restricted to the trials of the variants ``labels``.
+    @property
+    def envs(self) -> list[str]:
+        """The env ids, in the sweep file's order."""
+        return list(dict.fromkeys(t.config.env_id for t in self.trials))
+
+    @property
+    def seeds(self) -> list[int]:
+        """The seeds, in the sweep file's order."""
+        return list(dict.fromkeys(t.config.seed for t in self.trials))
+
+    def select(
+        self,
+        variants: Sequence[str] | None = None,
+        envs: Sequence[str] | None = None,
+        seeds: Sequence[int] | None = None,
+    ) -> Sweep:
+        """The same sweep restricted to some variants, envs and seeds (``None``: all).
 
         The trials keep their configs, folders and order, so running a subset first and the
-        whole sweep later trains every trial once (``momba sweep --only``).
+        whole sweep later trains every trial once (``momba sweep --only/--envs/--seeds``).
+        Seeds that :attr:`seeds_per_trial` would have trained together in one task are
+        trained in tasks of the selected seeds only; a vmapped task of other seeds sums in
+        another order, so such a trial matches the full sweep's to rounding, not to the digit.
+
+        Args:
+            variants: labels of variants to keep (``--only``).
+            envs: env ids to keep (``--envs``).
+            seeds: seeds to keep (``--seeds``).
 
         Raises:
-            ValueError: one line naming a label that is not a variant of this sweep.
+            ValueError: one line naming a label, env id or seed that is not in this sweep,
+                or an empty selection, with what is allowed.
         """
-        known = self.labels
-        if not labels:
-            raise ValueError(f"--only names no variant; allowed: {', '.join(known)}")
-        for label in labels:
-            if label not in known:
-                raise ValueError(
-                    f"--only {label!r} is not a variant of sweep {self.name}; "
-                    f"allowed: {', '.join(known)}"
-                )
-        wanted = set(labels)
-        return dataclasses.replace(
-            self, trials=[t for t in self.trials if t.config.label in wanted]
-        )
+        trials = self.trials
+        for flag, wanted, known, key in (
+            ("--only", variants, self.labels, lambda t: t.config.label),
+            ("--envs", envs, self.envs, lambda t: t.config.env_id),
+            ("--seeds", seeds, self.seeds, lambda t: t.config.seed),
+        ):
+            if wanted is None:
+                continue
+            allowed = ", ".join(map(str, known))
+            if not wanted:
+                raise ValueError(f"{flag} names nothing; allowed: {allowed}")
+            for value in wanted:
+                if value not in known:
+                    raise ValueError(
+                        f"{flag} {value!r} is not in sweep {self.name}; allowed: {allowed}"
+                    )
+            keep = set(wanted)
+            trials = [t for t in trials if key(t) in keep]
+        return dataclasses.replace(self, trials=trials)
 
     def task_resources(self, size: int, node_cpus: float | None = None) -> dict[str, float]:
         """Ray resources of a task of ``size`` seeds: they scale with the chunk.

@@ -28,8 +28,8 @@ from momba.overrides import parse_seeds as parse_config_seeds
 from momba.presets import preset
 from momba.training.branch import branch_run, extend_run
 from momba.training.checkpoint import CheckpointError
+from momba.training.evaluations import evaluation_settings
 from momba.training.files import check_writable
-from momba.training.recorder import evaluation_settings
 from momba.training.run_folder import RunFolder, lock_all, seed_folders, seed_run_folders
 from momba.training.runs import ensure_runs
 

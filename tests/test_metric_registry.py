@@ -13,8 +13,8 @@ from momba.report.collect import collect
 from momba.report.page import build_tables, per_step_markdown
 from momba.report.tables import analyse
 from momba.training.checkpoint import save_checkpoint
-from momba.training.evaluations import EvaluationResult
-from momba.training.recorder import Clock, EvaluationRecorder
+from momba.training.clock import Clock
+from momba.training.evaluations import EvaluationRecorder, EvaluationResult
 from momba.training.run_folder import RunFolder, metric_columns
 from momba.training.tensorboard_log import scalar_columns
 

@@ -17,7 +17,7 @@ from momba.cli import main
 from momba.config import Config, from_dict, override
 from momba.envs import make_batched_env, validate_env_id
 from momba.evaluation import evaluate_front, hypervolume, resolve_ref_point
-from momba.training.recorder import Evaluator, evaluation_settings, run_ref_point
+from momba.training.evaluations import Evaluator, evaluation_settings, run_ref_point
 from momba.training.run_folder import config_difference
 
 CAR = "mo-mountaincarcontinuous-v0"  # objectives: -1 per step, -action² per step: costs

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from momba.evaluation import FrontEvaluation, equally_spaced_preferences, front_metrics
-from momba.training.recorder import Clock, EvaluationRecorder, EvaluationResult
+from momba.training.clock import Clock
+from momba.training.evaluations import EvaluationRecorder, EvaluationResult
 from momba.training.run_folder import METRIC_COLUMNS, TRAIN_COLUMNS, RunFolder
 
 RETURNS = np.array([[1.0, 2.0], [2.0, 1.0]])
@@ -114,7 +115,7 @@ def test_in_memory_recorder_writes_nothing(tmp_path):
 
 def test_evaluator_schedule_is_every_eval_every_steps_and_the_end():
     from momba.config import Config
-    from momba.training.recorder import Evaluator
+    from momba.training.evaluations import Evaluator
 
     evaluator = Evaluator(Config(steps=25, eval_every=10), 2, None)
     assert evaluator.points() == [10, 20, 25]
@@ -132,7 +133,7 @@ def test_evaluator_schedule_is_every_eval_every_steps_and_the_end():
 
 def test_evaluator_returns_a_general_policy_and_a_population_the_recorder_writes():
     from momba.config import Config
-    from momba.training.recorder import Evaluator
+    from momba.training.evaluations import Evaluator
 
     config = Config(env_id="momba/Hopper-v4", eval_prefs=2, eval_episodes=1)
     evaluator = Evaluator(config, 2, 0.99)

@@ -26,7 +26,8 @@ from tqdm.auto import tqdm
 
 from momba.config import Config
 from momba.evaluation import FrontEvaluation, Policy, metric_registry
-from momba.training.recorder import Clock, EvaluationRecorder, Evaluator
+from momba.training.clock import Clock
+from momba.training.evaluations import EvaluationRecorder, Evaluator
 from momba.training.run_folder import RunFolder
 
 
@@ -34,10 +35,10 @@ class Recorder:
     """Evaluates a baseline at its evaluation points and keeps/writes the results.
 
     The environments, preferences, schedule (``recorder.evaluator.due``, ``.points``) and
-    recording are momba's :class:`momba.training.recorder.Evaluator` (:attr:`evaluator`), the
+    recording are momba's :class:`momba.training.evaluations.Evaluator` (:attr:`evaluator`), the
     one the trainer uses; this adds the progress bar. The rows and files come from
-    :class:`momba.training.recorder.EvaluationRecorder`,
-    on a :class:`momba.training.recorder.Clock` started when this recorder is made and stopped
+    :class:`momba.training.evaluations.EvaluationRecorder`,
+    on a :class:`momba.training.clock.Clock` started when this recorder is made and stopped
     while the run folder is written: ``sps`` is environment steps per second of training since
     the previous evaluation (the baseline's own internal evaluations, e.g. GPI-LS' corner
     weights or PGMORL's population ranking, count as training time); ``wall_s`` is cumulative

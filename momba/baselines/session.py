@@ -30,7 +30,7 @@ from momba import __version__
 from momba.baselines.evaluation import Recorder
 from momba.config import Config
 from momba.envs import make_env, num_objectives
-from momba.training.recorder import REF_POINT_KEY, evaluation_settings
+from momba.training.evaluations import REF_POINT_KEY, evaluation_settings
 from momba.training.run_folder import BASELINE_LOG_NAME, RunFolder
 
 if TYPE_CHECKING:

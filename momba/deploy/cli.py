@@ -18,8 +18,8 @@ from momba.deploy.pick import normalised_note, parse_weights, pick
 from momba.deploy.play import along_front, describe, play, video_file
 from momba.policy import best_step, load_policy, read_front
 from momba.training.checkpoint import CheckpointMeta
+from momba.training.evaluations import run_objective_names, run_ref_point
 from momba.training.files import check_writable
-from momba.training.recorder import run_objective_names, run_ref_point
 from momba.training.run_folder import RunFolder, seed_run_folders
 
 
@@ -173,7 +173,7 @@ def _run_objectives(run_dir: Path) -> tuple[str, tuple[str, ...], int]:
     """``(env_id, objective names, d)`` of a run folder of any algo (no JAX).
 
     The names are those the run recorded (its env's or config's,
-    :func:`momba.training.recorder.run_objective_names`).
+    :func:`momba.training.evaluations.run_objective_names`).
     """
     folder = RunFolder(run_dir)
     if not run_dir.exists():

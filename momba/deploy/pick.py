@@ -243,7 +243,7 @@ def pick(
         at_least: lower bounds on mean returns, ``"name=value"`` strings or
             ``(objective, value)`` pairs; only with ``maximize``.
         ref_point: ``(d,)`` the run's HV reference point: the choice then also carries the
-            front's HV over it (:func:`momba.training.recorder.run_ref_point`).
+            front's HV over it (:func:`momba.training.evaluations.run_ref_point`).
 
     Returns:
         The :class:`Choice`.

@@ -28,7 +28,7 @@ import numpy as np
 
 from momba.envs.interface import INTERFACE_KEY
 from momba.evaluation import metric_registry
-from momba.training.recorder import run_objective_names, run_ref_point
+from momba.training.evaluations import run_objective_names, run_ref_point
 from momba.training.run_folder import CONFIG_NAME, RunFolder, RunStateName
 
 
@@ -62,9 +62,9 @@ class Run:
         state: the run folder's state, ``started`` or ``finished``
             (:meth:`momba.training.run_folder.RunFolder.state`).
         ref_point: ``(d,)`` the HV reference point of its evaluations
-            (:func:`momba.training.recorder.run_ref_point`; ``0_d`` for older folders);
+            (:func:`momba.training.evaluations.run_ref_point`; ``0_d`` for older folders);
             ``()`` when ``d`` is unknown (a folder with neither env interface nor front).
-        objectives: the ``d`` objective names (:func:`momba.training.recorder.
+        objectives: the ``d`` objective names (:func:`momba.training.evaluations.
             run_objective_names`); ``()`` when ``d`` is unknown.
     """
 

@@ -1,13 +1,19 @@
-"""A run's evaluations (SPEC §4): the :class:`Evaluator` and the checked result it returns.
+"""A run's evaluations (SPEC §4): the :class:`Evaluator` computes them, the recorder writes them.
 
 :class:`Evaluator` is the one owner of a run's evaluations: the evaluation environments, the
 ``eval_prefs`` equally spaced preferences, the schedule (:meth:`Evaluator.due`: every
 ``eval_every`` steps and at ``steps``), the HV reference point and objective names. Each
 :meth:`Evaluator.evaluate` returns an :class:`EvaluationResult` (step, front, metrics,
-seconds), finite or refused (:mod:`momba.evaluation.guards`); the caller hands it to its
-:class:`momba.training.recorder.EvaluationRecorder`, which writes the run folder. Momba's
-trainer, ``momba evaluate`` (:mod:`momba.training.reevaluate`) and every baseline
-(:class:`momba.baselines.evaluation.Recorder`) evaluate through it.
+seconds), finite or refused (:mod:`momba.evaluation.guards`). The caller hands it to its
+:class:`EvaluationRecorder`, which appends the metrics row and writes the run folder: the
+row, the raw front, ``metrics.csv`` and the plot, so a run folder holds the same files whoever
+trained it. Momba's trainer, ``momba evaluate`` (:mod:`momba.training.reevaluate`) and every
+baseline (:class:`momba.baselines.evaluation.Recorder`) evaluate through them.
+
+A row's timing columns come from the run's :class:`~momba.training.clock.Clock`: ``wall_s``
+and ``train_s`` are the clock's; ``sps`` is environment steps per second of *training* since
+the previous evaluation (the steps over the growth of ``train_s``; ``0.0`` when no step or no
+time passed); ``eval_s`` is the seconds this evaluation's episodes took.
 """
 
 from __future__ import annotations
@@ -29,7 +35,9 @@ from momba.evaluation import FrontEvaluation, Policy, evaluate_front, front_metr
 from momba.evaluation.guards import check_evaluation
 from momba.evaluation.metrics import all_dominated_by, resolve_ref_point
 from momba.evaluation.preferences import equally_spaced_preferences
+from momba.plotting import front_title, plot_front
 from momba.training.clock import Clock
+from momba.training.run_folder import RunFolder
 
 #: Top-level key of ``config.json`` that holds the ``(d,)`` hypervolume reference point a run
 #: was evaluated with (:func:`evaluation_settings`); a folder without it used ``0_d``.
@@ -280,3 +288,109 @@ class Evaluator:
         for env in self._envs.values():
             env.close()
         self._envs.clear()
+
+
+class EvaluationRecorder:
+    """Records one run's evaluations: its rows, its latest front and its run folder.
+
+    Args:
+        folder: the run folder, or ``None`` to keep the rows in memory only.
+        clock: the run's :class:`Clock` (may be shared by several recorders).
+        env_id: the environment (objective names and the plot's title).
+        label: the plot title's head, e.g. ``"momba/Hopper-v4  seed 3"``; the step follows.
+        rows: the rows recorded before (a resumed run's); appended to in place.
+        step: the step the current interval starts at (that of the last recorded row).
+        ref_point: ``(d,)`` the HV reference point, for the plot (default ``0_d``).
+        names: the objectives' names for the plot (default the env id's).
+    """
+
+    def __init__(
+        self,
+        folder: RunFolder | None,
+        clock: Clock,
+        *,
+        env_id: str,
+        label: str,
+        rows: list[dict[str, Any]] | None = None,
+        step: int = 0,
+        ref_point: np.ndarray | None = None,
+        names: tuple[str, ...] | None = None,
+    ):
+        self.folder = folder
+        self.clock = clock
+        self.env_id = env_id
+        self.label = label
+        self.ref_point, self.names = ref_point, names
+        self.rows: list[dict[str, Any]] = [] if rows is None else rows
+        self.front: FrontEvaluation | None = None
+        self._interval = (int(step), clock.train_s())  # (step, train_s) at its start
+
+    def last_step(self) -> int | None:
+        """Step of the latest row, or ``None`` before the first."""
+        return int(self.rows[-1]["step"]) if self.rows else None
+
+    def record(
+        self,
+        result: EvaluationResult,
+        *,
+        episodes: int | None,
+        train: dict[str, float] | None = None,
+    ) -> dict[str, Any]:
+        """Append ``result``'s metrics row and write it, its front and the plot.
+
+        Args:
+            result: the evaluation (:meth:`~momba.training.evaluations.Evaluator.evaluate`).
+            episodes: training episodes so far (``None`` if not counted).
+            train: the last update's metrics (the row's training columns), if any.
+
+        Returns:
+            The metrics row (``step``, the front metrics, ``episodes``, ``sps``, ``wall_s``,
+            ``train_s``, ``eval_s``, then ``train``).
+        """
+        step = int(result.step)
+        wall_s, train_s = self.clock.read()
+        interval_step, interval_s = self._interval
+        seconds = train_s - interval_s
+        sps = (step - interval_step) / seconds if step > interval_step and seconds > 0 else 0.0
+        row = {
+            "step": step,
+            **result.metrics,
+            "episodes": episodes,
+            "sps": round(sps, 3),
+            "wall_s": round(wall_s, 3),
+            "train_s": round(train_s, 3),
+            "eval_s": round(result.seconds, 3),
+            **(train or {}),
+        }
+        self._interval = (step, train_s)
+        self.rows.append(row)
+        self.front = result.front
+        with self.clock.writing():
+            self._write(row, result.front, result.eum_preferences)
+        return row
+
+    def _write(
+        self, row: dict[str, Any], front: FrontEvaluation, eum_preferences: np.ndarray | None
+    ) -> None:
+        if self.folder is None:
+            return
+        arrays = front.to_arrays()
+        if eum_preferences is not None:
+            arrays["eum_preferences"] = np.asarray(eum_preferences)
+        self.folder.write_front(row["step"], arrays)
+        self.folder.write_metrics(self.rows)
+        names = list(self.names or objective_names(self.env_id, front.returns.shape[1]))
+        plot_front(
+            front.returns,
+            front.preferences,
+            self.folder.front_plot_path,
+            title=front_title(
+                f"{self.label}  step {row['step']}",
+                row["hv"],
+                front.returns,
+                self.env_id,
+                names=names,
+                ref_point=self.ref_point,
+            ),
+            names=names,
+        )

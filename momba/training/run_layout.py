@@ -98,7 +98,7 @@ TRAIN_COLUMNS = (
 #: since the run started, all sessions of a resumed run, evaluations included; ``train_s``:
 #: the training seconds of ``wall_s``, every evaluation's seconds excluded (cumulative across
 #: resumes; folders written before it existed lack the column: readers treat it as missing);
-#: ``eval_s``: this evaluation's seconds (:mod:`momba.training.recorder`). The last four
+#: ``eval_s``: this evaluation's seconds (:mod:`momba.training.evaluations`). The last four
 #: describe that update's critic target (:meth:`momba.agent.Agent.critic_target`):
 #: ``target_mass_vmin``/``target_mass_vmax`` the batch-mean projected target mass on the
 #: lowest/highest atom (MSE critics: the fraction of targets below ``v_min``/above

@@ -27,8 +27,7 @@ from momba.training.checkpoint import (
 )
 from momba.training.clock import Clock
 from momba.training.divergence import saturation_warning
-from momba.training.evaluations import Evaluator
-from momba.training.recorder import EvaluationRecorder
+from momba.training.evaluations import EvaluationRecorder, Evaluator
 from momba.training.run_folder import TRAIN_COLUMNS, RunFolder, config_difference
 
 

@@ -23,13 +23,14 @@ import numpy as np
 import psutil
 import pytest
 import yaml
+from sweep_fixtures import tiny_sweep
 
 from momba.config import CRITIC_SIZE_GRID, preset
 from momba.experiments import add_parser, expand, load_sweep, run_sweep
 from momba.experiments.locks import lock_path, trial_locked
 from momba.experiments.trials import trial_state
 from momba.training.checkpoint import read_checkpoint_meta
-from momba.training.run_folder import TIMING_COLUMNS, RunFolder
+from momba.training.run_folder import TIMING_COLUMNS, RunFolder, config_difference
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
@@ -42,30 +43,19 @@ PAPER_SWEEPS = [
 #: action bounds, so all trials of a preset share compiled programs (the sweep's JAX
 #: cache): the sweep compiles twice, not four times. Walker2d's episodes end early, so
 #: its runs checkpoint mid-run (HalfCheetah's 500-step episodes end only at step 400).
-TINY = {
-    "name": "tiny",
-    "envs": ["momba/Walker2d-v4", "momba/HalfCheetah-v4"],
-    "seeds": 2,
-    "steps": 400,
-    "variants": ["momba", "capql"],
-    "set": {
-        "agent.actor": {"width": 16, "blocks": 1},
-        "agent.critic": {"width": 32, "blocks": 1},
-        "agent.num_atoms": 21,
-        "agent.batch_size": 32,
-        "buffer_size": 10_000,
-        "learning_starts": 100,
-        "eval_every": 200,
-        "eval_prefs": 4,
-        "eval_episodes": 1,
-        "checkpoint_every": 100,
-    },
-    "retries": 2,
-    # One seed per task: the tests below compare a re-run seed with the first sweep's bit for
-    # bit, and a seed trained beside another differs from it alone by float32 rounding
-    # (tests/test_seeds.py). Chunks of seeds have their own test.
-    "seeds_per_trial": 1,
-}
+TINY = tiny_sweep(
+    "tiny",
+    ["momba/Walker2d-v4", "momba/HalfCheetah-v4"],
+    steps=400,
+    eval_every=200,
+    retries=2,
+    variants=("momba", "capql"),
+    buffer_size=10_000,
+    eval_prefs=4,
+)
+# One seed per task (tiny_sweep's): the tests below compare a re-run seed with the first
+# sweep's bit for bit, and a seed trained beside another differs from it alone by float32
+# rounding (tests/test_seeds.py). Chunks of seeds have their own test.
 #: metrics.csv columns that measure time and so differ between two identical runs.
 TIMING = TIMING_COLUMNS
 
@@ -257,17 +247,6 @@ def test_cpu_screen_sweep_shares_cpu_time_trials():
     assert len(shared) == 4 and all(t.config == cpu_time[t.id] for t in shared)
 
 
-def _flat(data, prefix=""):
-    """A config dict as ``{dotted key: value}``."""
-    out = {}
-    for key, value in data.items():
-        if isinstance(value, dict):
-            out |= _flat(value, f"{prefix}{key}.")
-        else:
-            out[prefix + key] = value
-    return out
-
-
 #: What each cell of sweeps/ablations.yaml changes in momba-cpu, and nothing else.
 ABLATION_CHANGES = {
     "momba-cpu": {},
@@ -325,9 +304,9 @@ def test_ablations_sweep_cells_scale_and_order():
             t.id.split("/", 1)[1]: t.config for t in sweep.trials if t.config.label == labels[0]
         }
         for t in sweep.trials:
-            mine = _flat(t.config.to_dict())
-            ref = _flat(base[t.id.split("/", 1)[1]].to_dict())
-            changed = {k: v for k, v in mine.items() if k != "label" and ref[k] != v}
+            ref = base[t.id.split("/", 1)[1]].to_dict()
+            changed = {k: v for k, (_, v) in config_difference(ref, t.config).items()}
+            changed.pop("label", None)
             assert changed == ABLATION_CHANGES[t.config.label], t.id
 
 

@@ -30,7 +30,7 @@ from momba.experiments import add_parser, expand, load_sweep, run_sweep
 from momba.experiments.locks import lock_path, trial_locked
 from momba.experiments.trials import trial_state
 from momba.training.checkpoint import read_checkpoint_meta
-from momba.training.run_folder import TIMING_COLUMNS, RunFolder, config_difference
+from momba.training.run_folder import TIMING_COLUMNS, RunFolder, flat_fields
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
@@ -304,9 +304,9 @@ def test_ablations_sweep_cells_scale_and_order():
             t.id.split("/", 1)[1]: t.config for t in sweep.trials if t.config.label == labels[0]
         }
         for t in sweep.trials:
-            ref = base[t.id.split("/", 1)[1]].to_dict()
-            changed = {k: v for k, (_, v) in config_difference(ref, t.config).items()}
-            changed.pop("label", None)
+            mine = flat_fields(t.config.to_dict())
+            ref = flat_fields(base[t.id.split("/", 1)[1]].to_dict())
+            changed = {k: v for k, v in mine.items() if k != "label" and ref[k] != v}
             assert changed == ABLATION_CHANGES[t.config.label], t.id
 
 

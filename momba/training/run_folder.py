@@ -136,11 +136,12 @@ def check_seed_root(root: str | Path) -> Path:
     return root
 
 
-def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+def flat_fields(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A config dict as ``{dotted field: value}`` (``{"agent.critic.width": 512, ...}``)."""
     out = {}
     for key, value in data.items():
         if isinstance(value, dict):
-            out |= _flat(value, f"{prefix}{key}.")
+            out |= flat_fields(value, f"{prefix}{key}.")
         else:
             out[prefix + key] = value
     return out
@@ -157,13 +158,13 @@ def config_difference(stored: Any, config: Config) -> dict[str, tuple[Any, Any]]
     Returns:
         The differing dotted fields (empty: the same run).
     """
-    mine = _flat(config.to_dict())
+    mine = flat_fields(config.to_dict())
     if not isinstance(stored, dict):
         return {"config": (stored, config.to_dict())}
     try:
-        theirs = _flat(from_dict(stored).to_dict())
+        theirs = flat_fields(from_dict(stored).to_dict())
     except (ValueError, TypeError, AttributeError):
-        theirs = _flat(stored)
+        theirs = flat_fields(stored)
     keys = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
     return {k: (theirs.get(k), mine.get(k)) for k in keys}
 

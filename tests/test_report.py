@@ -814,3 +814,15 @@ def test_plan_sets_the_tasks_and_seeds_a_claim_needs(bench_root, tmp_path):
     assert b.counted == (ENV_A,) and "1 of 3 planned tasks counted (n = 3)" in b.claims[0].reason
     with pytest.raises(ValueError, match="--plan plans no trial labelled 'momba-fast'"):
         analyse(collect(bench_root), reference="momba-fast", reps=REPS, plan=plan)
+
+
+def test_a_figure_saved_at_two_times_has_the_same_bytes(tmp_path, monkeypatch):
+    """A regenerated report over the same results changes no figure file (no PDF date)."""
+    plt = figures.pyplot()
+    written = []
+    for epoch in ("1000000000", "1700000000"):  # matplotlib's clock for the PDF date
+        monkeypatch.setenv("SOURCE_DATE_EPOCH", epoch)
+        fig, ax = plt.subplots()
+        ax.plot([0, 1], [1, 0])
+        written.append([p.read_bytes() for p in figures.save(fig, tmp_path / epoch / "fig")])
+    assert written[0] == written[1] and len(written[0]) == 2

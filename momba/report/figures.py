@@ -62,13 +62,18 @@ def pyplot():
 
 
 def save(fig, stem: Path) -> list[Path]:
-    """Write ``fig`` as ``stem.png`` and ``stem.pdf`` (:data:`DPI`), close it, return both."""
+    """Write ``fig`` as ``stem.png`` and ``stem.pdf`` (:data:`DPI`), close it, return both.
+
+    The PDF carries no creation date, so the same results give the same bytes (a report
+    regenerated over committed results changes only the figures whose data changed).
+    """
     plt = pyplot()
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = []
     for suffix in (".png", ".pdf"):
         path = stem.with_suffix(suffix)
-        fig.savefig(path, dpi=DPI, bbox_inches="tight")
+        metadata = {"CreationDate": None} if suffix == ".pdf" else None
+        fig.savefig(path, dpi=DPI, bbox_inches="tight", metadata=metadata)
         paths.append(path)
     plt.close(fig)
     return paths

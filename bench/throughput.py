@@ -15,11 +15,13 @@ segment at a time.
                                [--steps 120] [--rounds 3] [--out FILE.json] [--quick]
 
 The CPU model, flags and load average are printed at the start and the end and written into
-the JSON, which ``momba report ROOT --throughput FILE.json`` reads
-(:func:`momba.report.benchmark.read_throughput`). At the defaults (7 tasks x 3 methods) it
-should take about 10 minutes on 2 quiet cores (an estimate from the sweeps' per-step costs
-and compile times, not yet measured at full size); ``--quick`` times one short segment of
-one task.
+the JSON, with the share of the machine's CPU that *other* processes used while it ran
+(``other_cpu_share``, from ``/proc/stat`` less this process's own CPU time): the load
+average lags by minutes, so it reads high just after other work stopped, while the share
+says whether anything else ran during the measurement. ``momba report ROOT --throughput
+FILE.json`` reads the JSON (:func:`momba.report.benchmark.read_throughput`). At the defaults
+(7 tasks x 3 methods) it took 201 s on the 2-core AMD EPYC of results/benchmark;
+``--quick`` times one short segment of one task.
 """
 
 from __future__ import annotations
@@ -135,6 +137,37 @@ def make_cell(method: str, env_id: str, seed: int) -> MombaCell | CapqlCell:
     return cell
 
 
+def cpu_sample() -> tuple[float, float, float] | None:
+    """``(wall s, machine's busy CPU s, this process's CPU s)`` now; ``None`` without /proc.
+
+    Busy is ``user + nice + system + irq + softirq + steal`` of ``/proc/stat``'s ``cpu`` line
+    (guest time is already in user); own is :func:`os.times`' user + system, children too.
+    """
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+    except (OSError, IndexError):
+        return None
+    user, nice, system, _idle, _iowait, irq, softirq, steal = (int(x) for x in fields[:8])
+    busy = (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+    own = os.times()
+    mine = own.user + own.system + own.children_user + own.children_system
+    return time.monotonic(), busy, mine
+
+
+def other_cpu_share(
+    start: tuple[float, float, float] | None, end: tuple[float, float, float] | None, cores: int
+) -> float | None:
+    """The share of ``cores`` that other processes kept busy between two :func:`cpu_sample`.
+
+    ``(Δbusy − Δown) / (Δwall · cores)``, clipped to [0, 1]: 0.0 is a quiet machine, 0.5 on 2
+    cores is one core taken by something else the whole time.
+    """
+    if start is None or end is None or end[0] <= start[0]:
+        return None
+    other = (end[1] - start[1]) - (end[2] - start[2])
+    return round(min(max(other / ((end[0] - start[0]) * cores), 0.0), 1.0), 3)
+
+
 def _load() -> list[float]:
     try:
         return [round(x, 2) for x in os.getloadavg()]
@@ -152,10 +185,11 @@ def measure(
 
     Returns:
         ``{"format", "machine", "cpu", "libraries", "load_average": {"start", "end"},
-        "steps", "rounds", "seed", "seconds_per_1000_steps": {env: {method: median}},
+        "other_cpu_share", "steps", "rounds", "seed",
+        "seconds_per_1000_steps": {env: {method: median}},
         "segments_s": {env: {method: [s, ...]}}, "wall_s"}``.
     """
-    start, load_start = time.perf_counter(), _load()
+    start, load_start, sample = time.perf_counter(), _load(), cpu_sample()
     machine = describe_machine()
     print(machine, flush=True)
     per_1000: dict[str, dict[str, float]] = {}
@@ -173,12 +207,16 @@ def measure(
         per_1000[env_id] = {m: 1000 * statistics.median(ts) / steps for m, ts in times.items()}
         line = ", ".join(f"{m} {per_1000[env_id][m]:.2f}" for m in methods)
         print(f"{env_id}: s per 1000 steps: {line}  (load {_load()})", flush=True)
+    share = other_cpu_share(sample, cpu_sample(), os.cpu_count() or 1)
+    if share is not None:
+        machine += f"; other processes used {share:.0%} of the CPU during the run"
     record = {
         "format": THROUGHPUT_FORMAT,
         "machine": machine,
         "cpu": cpu_info(),
         "libraries": library_versions(),
         "load_average": {"start": load_start, "end": _load()},
+        "other_cpu_share": share,
         "steps": steps,
         "rounds": rounds,
         "seed": seed,
@@ -186,7 +224,11 @@ def measure(
         "segments_s": segments,
         "wall_s": round(time.perf_counter() - start, 1),
     }
-    print(f"end: {describe_machine()}; {record['wall_s']} s in all", flush=True)
+    print(
+        f"end: {describe_machine()}; {record['wall_s']} s in all; other processes' CPU share "
+        f"{share}",
+        flush=True,
+    )
     return record
 
 

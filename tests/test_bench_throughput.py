@@ -41,6 +41,8 @@ def test_quick_run_writes_what_the_report_reads(throughput, tmp_path, capsys):
     assert record["format"] == THROUGHPUT_FORMAT and record["steps"] == 20
     assert record["rounds"] == 1 and record["machine"].startswith("cpu ")
     assert record["cpu"]["model"] and set(record["load_average"]) == {"start", "end"}
+    assert 0.0 <= record["other_cpu_share"] <= 1.0
+    assert "of the CPU during the run" in record["machine"]  # what the report prints
     (segment,) = record["segments_s"][ENV_A]["momba-cpu"]
     per_1000 = record["seconds_per_1000_steps"][ENV_A]["momba-cpu"]
     # segments_s keeps 0.1 ms: the figure is the unrounded segment per 1000 steps
@@ -62,3 +64,17 @@ def test_quick_run_writes_what_the_report_reads(throughput, tmp_path, capsys):
     assert rows[(10000, "momba-cpu")].read_step == 10000
     assert rows[(10000, "capql-mb")].step == pytest.approx(20000.0)
     assert rows[(20000, "capql-mb")].capped  # 40,000 steps: past its last evaluation
+
+
+def test_other_processes_cpu_share_by_hand_and_live(throughput):
+    # 10 s on 2 cores: 12 busy CPU s of which 7 were this process's -> 5 / 20 = 0.25
+    assert throughput.other_cpu_share((0.0, 100.0, 3.0), (10.0, 112.0, 10.0), 2) == 0.25
+    assert throughput.other_cpu_share((0.0, 0.0, 0.0), (1.0, 1.0, 1.5), 2) == 0.0  # clipped
+    assert throughput.other_cpu_share(None, (1.0, 1.0, 1.0), 2) is None
+    start = throughput.cpu_sample()
+    deadline = start[0] + 0.3
+    while throughput.cpu_sample()[0] < deadline:  # this process's own work is not "other"
+        sum(range(1000))
+    share = throughput.other_cpu_share(start, throughput.cpu_sample(), 2)
+    assert 0.0 <= share <= 1.0
+    assert start[2] < throughput.cpu_sample()[2]  # the own CPU time grew by the busy loop

@@ -226,6 +226,7 @@ def test_gpi_ls_trains_and_writes_a_run_folder(tmp_path):
     assert record["baseline"]["overrides"] == options
 
 
+@pytest.mark.slow  # an end-to-end training or an export: the slow tier
 @needs_extra
 def test_pgmorl_trains_and_writes_a_run_folder(tmp_path):
     # iterations of 4 policies x 32 steps: one warmup iteration, then one generation

@@ -299,6 +299,7 @@ def test_play_along_the_front(trained_run, capsys):
 
 
 # ---------------------------------------------------------------------------------- export
+@pytest.mark.slow  # an end-to-end training or an export: the slow tier
 def test_onnx_export_matches_jax_and_runs_without_jax(trained_run, tmp_path, capsys):
     from momba.deploy.export import random_inputs
 

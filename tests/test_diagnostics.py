@@ -150,6 +150,7 @@ def test_actor_learns_against_the_reprojected_critic():
     assert right < 1e-6 and wrong > 1e-5, (right, wrong)
 
 
+@pytest.mark.slow  # an end-to-end training or an export: the slow tier
 def test_metrics_rows_carry_diagnostics_and_a_clipped_run_warns_once(tiny, tmp_path, capsys):
     # A support of [-0.05, 0.05] cannot hold any soft return: the target sits on an end atom.
     config = tiny(steps=1000, eval_every=500, agent={"v_min": -0.05, "v_max": 0.05})

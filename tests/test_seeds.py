@@ -67,6 +67,7 @@ def test_two_seeds_together_equal_each_seed_alone(tiny, two_seeds):
         assert result.run_dir == out
 
 
+@pytest.mark.slow  # an end-to-end training or an export: the slow tier
 def test_interrupted_seeds_resume_from_their_own_checkpoints(tiny, tmp_path, two_seeds):
     reference = two_seeds[1]
 

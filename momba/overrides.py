@@ -12,7 +12,7 @@ import dataclasses
 import json
 import types
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, Literal
 
 from momba.config import AgentConfig, Config, EnvKwargs
@@ -226,4 +226,18 @@ def from_dict(data: dict[str, Any]) -> Config:
     return config
 
 
-__all__ = ["config_keys", "from_dict", "override", "parse_seeds"]
+def flat_fields(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested config dict as ``{dotted field: value}`` (``{"agent.critic.width": 512, ...}``).
+
+    The keys are those :func:`override` takes (``--set KEY=VALUE``).
+    """
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, Mapping):
+            out |= flat_fields(value, f"{prefix}{key}.")
+        else:
+            out[prefix + key] = value
+    return out
+
+
+__all__ = ["config_keys", "flat_fields", "from_dict", "override", "parse_seeds"]

@@ -29,8 +29,9 @@ from momba.config import CRITIC_SIZE_GRID, preset
 from momba.experiments import add_parser, expand, load_sweep, run_sweep
 from momba.experiments.locks import lock_path, trial_locked
 from momba.experiments.trials import trial_state
+from momba.overrides import flat_fields
 from momba.training.checkpoint import read_checkpoint_meta
-from momba.training.run_folder import TIMING_COLUMNS, RunFolder, flat_fields
+from momba.training.run_folder import TIMING_COLUMNS, RunFolder
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))

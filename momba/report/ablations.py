@@ -31,6 +31,7 @@ import numpy as np
 
 from momba.config import Config
 from momba.evaluation.metric_registry import SCORE
+from momba.overrides import flat_fields
 from momba.report import stats
 from momba.report.stats import Estimate
 
@@ -68,24 +69,13 @@ BASE_AGENT: dict[str, Any] = {
 FAMILIES = ("normalisation", "critic", "other")
 
 
-def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """A nested config dict as ``{dotted key: value}`` (``agent.critic.width``: 128, ...)."""
-    out: dict[str, Any] = {}
-    for key, value in config.items():
-        if isinstance(value, Mapping):
-            out |= flatten(value, f"{prefix}{key}.")
-        else:
-            out[prefix + key] = value
-    return out
-
-
 def design(config: Mapping[str, Any]) -> dict[str, Any]:
     """What a run's config says about its variant: every field but :data:`PER_TRIAL_FIELDS`.
 
     A field the stored config lacks (a folder written before the field existed) takes
     :class:`momba.config.Config`'s default, which is what such a run ran with.
     """
-    flat = flatten(Config().to_dict()) | flatten(config)
+    flat = flat_fields(Config().to_dict()) | flat_fields(config)
     return {k: v for k, v in flat.items() if k not in PER_TRIAL_FIELDS}
 
 

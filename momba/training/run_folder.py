@@ -25,6 +25,7 @@ import numpy as np
 
 from momba.algorithms import can, refusal
 from momba.config import Config, from_dict
+from momba.overrides import flat_fields
 from momba.provenance import provenance
 from momba.training.files import LOCK_NAME, atomic_write, folder_lock, make_dirs
 
@@ -134,17 +135,6 @@ def check_seed_root(root: str | Path) -> Path:
     if others:
         raise RunFolderError(f"--out {root} already holds other files ({others[0]}); {allowed}")
     return root
-
-
-def flat_fields(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """A config dict as ``{dotted field: value}`` (``{"agent.critic.width": 512, ...}``)."""
-    out = {}
-    for key, value in data.items():
-        if isinstance(value, dict):
-            out |= flat_fields(value, f"{prefix}{key}.")
-        else:
-            out[prefix + key] = value
-    return out
 
 
 def config_difference(stored: Any, config: Config) -> dict[str, tuple[Any, Any]]:

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from momba.experiments.cpu_load import machine_busy_seconds
 from momba.provenance import cpu_info, describe_machine, library_versions
 from momba.report.benchmark import THROUGHPUT_FORMAT
 
@@ -140,15 +141,12 @@ def make_cell(method: str, env_id: str, seed: int) -> MombaCell | CapqlCell:
 def cpu_sample() -> tuple[float, float, float] | None:
     """``(wall s, machine's busy CPU s, this process's CPU s)`` now; ``None`` without /proc.
 
-    Busy is ``user + nice + system + irq + softirq + steal`` of ``/proc/stat``'s ``cpu`` line
-    (guest time is already in user); own is :func:`os.times`' user + system, children too.
+    Busy is :func:`momba.experiments.cpu_load.machine_busy_seconds` (the sweep's load log reads
+    the same counter); own is :func:`os.times`' user + system, children too.
     """
-    try:
-        fields = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
-    except (OSError, IndexError):
+    busy = machine_busy_seconds()
+    if busy is None:
         return None
-    user, nice, system, _idle, _iowait, irq, softirq, steal = (int(x) for x in fields[:8])
-    busy = (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
     own = os.times()
     mine = own.user + own.system + own.children_user + own.children_system
     return time.monotonic(), busy, mine

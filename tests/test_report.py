@@ -826,3 +826,33 @@ def test_a_figure_saved_at_two_times_has_the_same_bytes(tmp_path, monkeypatch):
         ax.plot([0, 1], [1, 0])
         written.append([p.read_bytes() for p in figures.save(fig, tmp_path / epoch / "fig")])
     assert written[0] == written[1] and len(written[0]) == 2
+
+
+def test_load_log_flags_trials_beside_other_work(bench_root, tmp_path):
+    """ROOT/cpu_load.csv: a trial whose samples show other work above 5% flags its task."""
+    import shutil
+
+    from momba.experiments.cpu_load import COLUMNS, LOG_NAME
+    from momba.report.benchmark import read_throughput, sweep_flag
+
+    root = tmp_path / "root"
+    shutil.copytree(bench_root, root)
+    slug = ENV_A.replace("/", "-")
+    with (root / LOG_NAME).open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS)
+        writer.writeheader()
+        for trial, other in ((f"momba-cpu/{slug}/seed_0", 0.3), (f"capql-mb/{slug}/seed_1", 0.0)):
+            row = {"utc": "2026-12-24T10:00:00Z", "interval_s": 30, "cores": 2, "trial": trial}
+            counts = {"busy_cores": 2, "trial_cores": 1.7, "sweep_cores": 0, "other_cores": 0}
+            writer.writerow(row | counts)
+            writer.writerow(row | counts | {"other_cores": other, "utc": "2026-12-24T10:00:30Z"})
+    tp = read_throughput(root / "throughput.json")
+    b = analyse(collect(root), reference="capql-mb", reps=REPS, throughput=tp).benchmark
+    load = b.loads[ENV_A]
+    assert (load.recorded, load.beside) == (2, ((f"momba-cpu/{slug}/seed_0", 0.075),))
+    assert b.loads[ENV_B].recorded == 0 and not b.loads[ENV_B].beside
+    # 0.3 of 2 cores on one of two samples: a mean share of 7.5%, above 5%
+    assert sweep_flag(b, ENV_A).endswith(
+        "1 of 2 logged trials beside other work (other processes' mean share of the CPU up to 8%)"
+    )
+    assert "beside other work" not in sweep_flag(b, ENV_B)

@@ -21,6 +21,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from momba.experiments.cpu_load import LOG_NAME, merge_log
 from momba.report.collect import find_run_folders
 from momba.training.run_folder import (
     CONFIG_NAME,
@@ -41,9 +42,13 @@ def archive(source: str | Path, dest: str | Path) -> list[Path]:
         source: a results root (a sweep's ``--root``, or any folder of run folders).
         dest: the results tree to copy into; created when absent.
 
+    The sweep's load log (:data:`momba.experiments.cpu_load.LOG_NAME`) is merged into
+    ``dest``'s (:func:`momba.experiments.cpu_load.merge_log`), so that it keeps the intervals
+    of every session.
+
     Returns:
         The run folders in ``dest`` whose files were written or changed (unchanged ones are
-        not listed).
+        not listed), and the load log when it changed.
 
     Raises:
         ValueError: one line, when ``source`` is not a folder.
@@ -67,6 +72,8 @@ def archive(source: str | Path, dest: str | Path) -> list[Path]:
                 wrote = True
         if wrote:
             changed.append(target)
+    if (source / LOG_NAME).is_file() and merge_log(source / LOG_NAME, dest / LOG_NAME):
+        changed.append(dest / LOG_NAME)
     return changed
 
 

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import os
 import traceback
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,7 @@ from momba.experiments.cluster import (
     running_and_queued,
     trial_slots,
 )
+from momba.experiments.cpu_load import CpuLog
 from momba.experiments.locks import lock_path, root_lock
 from momba.experiments.outcomes import STATUS_NAME, StatusFile, SweepResult, TrialOutcome
 from momba.experiments.spec import Sweep, load_sweep
@@ -132,7 +134,8 @@ def execute(
             raise
         driver = _Driver(sweep, outcomes, pending, status, root, token, started, compile_cache)
         try:
-            driver.run(tasks, max_concurrent, progress)
+            with CpuLog(root, lambda: [os.getpid()]):  # docs/protocol.md §5: who else ran
+                driver.run(tasks, max_concurrent, progress)
         finally:
             driver.close()
             if started:

@@ -50,6 +50,7 @@ from momba.report.protocol import (
     THROUGHPUT_FORMAT,
     THROUGHPUT_NAME,
     Plan,
+    TaskLoad,
     Throughput,
     cpu_text,
     curve_map,
@@ -59,6 +60,7 @@ from momba.report.protocol import (
     read_throughput,
     run_cpu,
     task_cpus,
+    task_loads,
 )
 from momba.report.stats import Estimate
 from momba.report.verdicts import Claim, EqualStep, claims, equal_time, sweep_flag
@@ -191,6 +193,8 @@ class Benchmark:
     #: Seeds a sweep file plans per label (``--plan``): a task counts for claim 2 only with
     #: every planned seed of the reference's curve (docs/protocol.md §5: seeds 0-2).
     planned_seeds: dict[str, int] = dataclasses.field(default_factory=dict)
+    #: ``{env_id: TaskLoad}``: what ``ROOT/cpu_load.csv`` says of the task's runs read.
+    loads: dict[str, TaskLoad] = dataclasses.field(default_factory=dict)
 
     def normalised(self, label: str) -> np.ndarray:
         """``(required_seeds, len(counted))`` normalised HV of ``label`` on the counted tasks."""
@@ -433,6 +437,7 @@ def benchmark(
         notes,
         plan is not None,
         {label: len(seeds) for label, (_, seeds) in (plan or {}).items()},
+        task_loads(collection, all_tasks, read),
     )
     if used_seeds:
         _aggregates(bench, reps, seed)

@@ -1,4 +1,4 @@
-"""The benchmark protocol's fixed numbers and inputs: curve variants, throughput file, plan, CPUs.
+"""The benchmark protocol's fixed numbers and inputs: curve variants, throughput, plan, CPUs, load.
 
 docs/protocol.md §4–§6 fix the numbers below; :mod:`momba.report.benchmark` computes with them.
 """
@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from momba.experiments.cpu_load import LOG_NAME, read_log
 from momba.experiments.spec import load_sweep
 from momba.report.collect import Collection, Run
 
@@ -213,3 +214,43 @@ def task_cpus(collection: Collection, env: str, labels: set[str]) -> tuple[str, 
             }
         )
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskLoad:
+    """What the sweep's load log (:mod:`momba.experiments.cpu_load`) says of a task's runs.
+
+    Attributes:
+        runs: the runs of the labels read on the task.
+        recorded: how many of them the log has samples of.
+        beside: ``(run folder relative to the root, other processes' mean share of the
+            cores)`` of each recorded run that ran beside other work
+            (:attr:`momba.experiments.cpu_load.TrialLoad.beside_other_work`), sorted.
+    """
+
+    runs: int
+    recorded: int
+    beside: tuple[tuple[str, float], ...]
+
+
+def task_loads(
+    collection: Collection, tasks: Sequence[str], labels: set[str]
+) -> dict[str, TaskLoad]:
+    """The :class:`TaskLoad` of each task's runs of ``labels``, from ``ROOT/cpu_load.csv``.
+
+    The log is :func:`momba.experiments.cpu_load.read_log`'s; without it no run is recorded.
+    """
+    path = collection.root / LOG_NAME
+    logged = read_log(path) if path.is_file() else {}
+    out = {}
+    for env in tasks:
+        keys = [
+            r.path.relative_to(collection.root).as_posix()
+            for (e, lab), g in collection.groups.items()
+            if e == env and lab in labels
+            for r in g.runs
+        ]
+        found = {k: logged[k] for k in keys if k in logged}
+        beside = [(k, round(v.other_share, 3)) for k, v in found.items() if v.beside_other_work]
+        out[env] = TaskLoad(len(keys), len(found), tuple(sorted(beside)))
+    return out

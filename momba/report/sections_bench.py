@@ -7,6 +7,7 @@ import statistics
 from pathlib import Path
 from typing import Any
 
+from momba.experiments.cpu_load import BESIDE_SHARE, LOG_NAME
 from momba.report import fmt, stats
 from momba.report.benchmark import EQUAL_TIME_STEPS, MAX_TASKS_AGAINST, POI_THRESHOLD
 from momba.report.records import bench_tables, per_step_table, without_curves
@@ -224,6 +225,20 @@ def _bench_tasks_markdown(b: Any, rows: list[dict[str, Any]], ref: str) -> list[
     return md
 
 
+def _load_sentence(b: Any) -> str:
+    """How much of the sweep the load log (``cpu_load.csv``) covers, in one sentence."""
+    runs = sum(load.runs for load in b.loads.values())
+    logged = sum(load.recorded for load in b.loads.values())
+    if not logged:
+        return "Whether a trial ran beside other work is not recorded for any of them."
+    return (
+        f"Whether a trial ran beside other work (other processes' mean share of the CPU above "
+        f"{BESIDE_SHARE:.0%} while it trained) is logged for {logged} of these {runs} trials "
+        f"(`{LOG_NAME}`); the others have no samples there (run before it was kept, or on "
+        "another node)."
+    )
+
+
 def _equal_throughput_markdown(
     b: Any, rows: list[dict[str, Any]], ref: str, root: str | Path
 ) -> list[str]:
@@ -242,9 +257,9 @@ def _equal_throughput_markdown(
         "from its curve (in brackets where that is another variant's runs) on the seeds all "
         "methods of the task have. Beside it the same reading with c from the sweep's own "
         "`train_s` (train_s at the last evaluation over its step, mean over those seeds): a "
-        "cross-check only, since whether a trial ran beside other work is not recorded; ⚠ "
-        "marks tasks whose trials ran on several CPUs or on another than the throughput "
-        f"file's. {len(b.equal_counted)} task(s) count for claim 2.",
+        f"cross-check only. {_load_sentence(b)} ⚠ marks tasks whose trials ran on several CPUs, "
+        "on another than the throughput file's, or beside other work by that log. "
+        f"{len(b.equal_counted)} task(s) count for claim 2.",
         "",
     ]
     if not rows:

@@ -182,17 +182,26 @@ def equal_time(bench: Benchmark, collection: Collection) -> None:
 def sweep_flag(bench: Benchmark, env: str) -> str:
     """Why the sweep's ``train_s`` on ``env`` may not compare with the throughput file, or ``""``.
 
-    Flagged when the task's trials ran on several CPUs, or on another CPU than the one the
-    throughput file was measured on. Whether a trial ran beside other work is not recorded
-    in its folder.
+    Flagged when the task's trials ran on several CPUs, on another CPU than the one the
+    throughput file was measured on, or beside other work by the sweep's load log
+    (:attr:`Benchmark.loads`; trials the log has no samples of are not flagged, and the
+    table's heading says how many it has).
     """
+    flags = []
     cpus = bench.cpus.get(env, ())
-    if len(cpus) > 1:
-        return "trials on several CPUs: " + "; ".join(cpus)
     tp = bench.throughput
-    if tp is not None and cpus and cpus[0] != cpu_text(tp.cpu):
-        return f"trials on {cpus[0]}, throughput on {cpu_text(tp.cpu)}"
-    return ""
+    if len(cpus) > 1:
+        flags.append("trials on several CPUs: " + "; ".join(cpus))
+    elif tp is not None and cpus and cpus[0] != cpu_text(tp.cpu):
+        flags.append(f"trials on {cpus[0]}, throughput on {cpu_text(tp.cpu)}")
+    load = bench.loads.get(env)
+    if load is not None and load.beside:
+        top = max(share for _, share in load.beside)
+        flags.append(
+            f"{len(load.beside)} of {load.recorded} logged trials beside other work (other "
+            f"processes' mean share of the CPU up to {top:.0%})"
+        )
+    return "; ".join(flags)
 
 
 def claims(bench: Benchmark) -> list[Claim]:

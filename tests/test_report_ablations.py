@@ -288,6 +288,8 @@ def test_report_of_the_miniature_writes_the_three_figures_and_tables(equal_seeds
     assert critic["momba-cpu-mlp-ce"]["critic_width"] == "482"
     for heading in ("## Normalisation ablation", "## Ablation cells", "## Critic type"):
         assert heading in text
+    assert "| an MLP with CE matches or beats Simba with MSE |" in text  # ## Beside the paper
+    assert len(_csv(out / "tables" / "paper_findings.csv")) == 6
     assert "| normalisation | `momba-cpu-no-fn` | feature_norm=false |" in text
     record = json.loads((out / "report.json").read_text())
     assert record["tables"]["critic_type"] and record["figures"]["critic_type"]
@@ -305,3 +307,53 @@ def test_a_label_whose_runs_differ_is_left_out_with_a_note(tmp_path, configs):
     assert any(
         "'momba-cpu-vector' left out, its runs differ in agent.utd" in n for n in analysis.notes
     )
+
+
+# ------------------------------------------------------------------- beside the paper
+
+
+def test_the_paper_s_findings_read_off_the_known_game(equal_seeds):
+    """Point intervals (equal seeds), so every verdict follows from the values by hand."""
+    from momba.report.findings import findings
+
+    analysis = analyse(collect(equal_seeds), reps=REPS)
+    got = [(f.verdict, f.shows) for f in findings(analysis.ablation, analysis.norm_ablation)]
+    verdicts = [v for v, _ in got]
+    assert verdicts == [
+        "agrees",  # ON's Shapley value 0.55 above FN's 0.15 and WN's 0.05
+        "agrees",  # all on 1.0 above none 0.25
+        "agrees",  # Simba + CE 1.0 above 0.6, 0.8, 0.4
+        "differs",  # MSE's 0.6 is not the largest loss: no-on's 0.4 is below it
+        "agrees",  # MLP + CE 0.8 above Simba + MSE 0.6
+        "differs",  # vector 0.9 and scalar 1.0 are points apart: not alike
+    ]
+    assert got[0][1].startswith("FN 0.15 [0.15, 0.15]; ON 0.55 [0.55, 0.55]; WN 0.05")
+    assert got[0][1].endswith("ON's share 73% of v(all) − v(none) = 0.75")
+    assert "`momba-cpu-no-on` 0.40 [0.40, 0.40]" in got[3][1]
+    # the section docs/results.md keeps: the same, a heading down, without the report's files
+    from momba.report.splice import report_section
+
+    text = "\n".join(report_section(equal_seeds, "momba-cpu", reps=REPS))
+    assert "### Beside the paper" in text and "### Critic type" in text
+    assert "| FN + ON + WN together beat no normalisation |" in text
+    assert "tables/" not in text and "figures/" not in text
+
+
+def test_findings_need_intervals_apart_and_say_what_did_not_run(tmp_path, configs):
+    from momba.report.findings import AGREES, APART, DIFFERS, findings, order
+    from momba.report.stats import Estimate
+
+    a, b = Estimate(1.0, 0.8, 1.2), Estimate(0.7, 0.5, 0.85)
+    assert order(a, b) == APART  # 0.8 <= 0.85: they overlap
+    assert order(a, Estimate(0.6, 0.5, 0.79)) == AGREES
+    assert order(Estimate(0.6, 0.5, 0.79), a) == DIFFERS
+    values = {
+        k: v
+        for k, v in cell_values().items()
+        if k not in ("momba-cpu-no-on-wn", "momba-cpu-vector")
+    }
+    analysis = analyse(collect(build(tmp_path, configs, values, seeds=(0,))), reps=REPS)
+    got = findings(analysis.ablation, analysis.norm_ablation)
+    assert got[0].verdict == "not measured" and "eight" in got[0].shows
+    assert got[5].verdict == "not measured" and "vector" in got[5].shows
+    assert got[2].verdict == "agrees"  # the 2 x 2 ran whole

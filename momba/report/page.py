@@ -44,6 +44,7 @@ from momba.report.sections import (
 from momba.report.sections_ablation import (
     ablation_markdown,
     critic_size_markdown,
+    findings_markdown,
     norm_ablation_markdown,
 )
 from momba.report.sections_bench import (
@@ -242,5 +243,6 @@ def page_markdown(
         norm_ablation_markdown(analysis, tables, figs, out),
         critic_size_markdown(analysis, tables, figs, out),
         ablation_markdown(analysis, tables, figs, out),
+        findings_markdown(analysis, tables),
     ]
     return "\n".join(line for section in sections for line in section)

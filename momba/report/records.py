@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
 from momba.report import ablations, fmt
 from momba.report.benchmark import Benchmark, sweep_flag
 from momba.report.collect import reported
+from momba.report.findings import findings
 from momba.report.tables import Analysis
 
 #: The tables of the benchmark section (docs/protocol.md §4–§6, :mod:`momba.report.benchmark`).
@@ -35,6 +37,7 @@ TABLES = (
     "critic_size",
     "ablation_cells",
     "critic_type",
+    "paper_findings",
     *BENCH_TABLES,
 )
 
@@ -78,6 +81,7 @@ def build_tables(analysis: Analysis) -> dict[str, list[dict[str, Any]]]:
             "critic_size": _critic_size_records(analysis),
         }
         | ablations.ablation_tables(analysis.ablation)
+        | {"paper_findings": _findings_records(analysis)}
         | bench_tables(analysis)
     )
 
@@ -154,6 +158,13 @@ def _norm_ablation_records(
                 | {"share": ab.share(p), "tasks": " ".join(ab.tasks)}
             )
     return norm, shapley
+
+
+def _findings_records(analysis: Analysis) -> list[dict[str, Any]]:
+    """The paper's ablation findings and their verdicts here; none without an ablation."""
+    if analysis.ablation is None:
+        return []
+    return [dataclasses.asdict(f) for f in findings(analysis.ablation, analysis.norm_ablation)]
 
 
 def _critic_size_records(analysis: Analysis) -> list[dict[str, Any]]:

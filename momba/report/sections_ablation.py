@@ -7,16 +7,20 @@ from pathlib import Path
 from typing import Any
 
 from momba.report import fmt
+from momba.report.findings import scale_sentence
 from momba.report.tables import Analysis
 
 
 def norm_ablation_markdown(
     analysis: Analysis,
     tables: dict[str, list[dict[str, Any]]],
-    figs: dict[str, list[Path]],
+    figs: dict[str, list[Path]] | None,
     out: Path,
 ) -> list[str]:
-    """The FN/ON/WN ablation: its eight cells and their Shapley values."""
+    """The FN/ON/WN ablation: its eight cells and their Shapley values.
+
+    ``figs`` ``None``: without the figure (a document elsewhere keeps the text).
+    """
     md = ["## Normalisation ablation (FN, ON, WN)", ""]
     ab = analysis.norm_ablation
     if ab is None:
@@ -64,8 +68,7 @@ def norm_ablation_markdown(
                 ],
             ),
             "",
-            fmt.figure_links(figs["shapley"], out, "normalisation ablation"),
-            "",
+            *_figure(figs, "shapley", out, "normalisation ablation"),
         ]
     return md
 
@@ -112,13 +115,25 @@ def critic_size_markdown(
     return md
 
 
+def _figure(figs: dict[str, list[Path]] | None, name: str, out: Path, alt: str) -> list[str]:
+    return [] if figs is None else [fmt.figure_links(figs.get(name, []), out, alt), ""]
+
+
+def _table(figs: dict[str, list[Path]] | None, name: str) -> str:
+    return "" if figs is None else f" Table: [{name}.csv](tables/{name}.csv)."
+
+
 def ablation_markdown(
     analysis: Analysis,
     tables: dict[str, list[dict[str, Any]]],
-    figs: dict[str, list[Path]],
+    figs: dict[str, list[Path]] | None,
     out: Path,
 ) -> list[str]:
-    """The report's sections "Ablation cells" and "Critic type", as Markdown lines."""
+    """The report's sections "Ablation cells" and "Critic type", as Markdown lines.
+
+    ``figs`` ``None``: without figures and links to the report folder's tables (a document
+    elsewhere keeps the text).
+    """
     ab = analysis.ablation
     md = ["## Ablation cells", ""]
     if ab is None:
@@ -131,8 +146,8 @@ def ablation_markdown(
         f"Every label whose config differs from the base `{ab.base}` (the reference) only in "
         "agent fields, by family (normalisation: FN/ON/WN; critic: networks, critic loss and "
         "output; other). Score: each run's final HV divided by the base's mean final HV on its "
-        "task, IQM over the family's tasks × seeds with a 95% stratified-bootstrap interval. "
-        "Table: [ablation_cells.csv](tables/ablation_cells.csv).",
+        "task, IQM over the family's tasks × seeds with a 95% stratified-bootstrap interval."
+        + _table(figs, "ablation_cells"),
         "",
         fmt.md_table(
             ["family", "cell", "changes", "normalised HV [95% CI]", "tasks × seeds"],
@@ -148,8 +163,7 @@ def ablation_markdown(
             ],
         ),
         "",
-        fmt.figure_links(figs.get("ablation_cells", []), out, "ablation cells"),
-        "",
+        *_figure(figs, "ablation_cells", out, "ablation cells"),
         "## Critic type",
         "",
     ]
@@ -158,7 +172,7 @@ def ablation_markdown(
     md += [
         "The critic family: Simba/MLP × CE/MSE, and each vector critic beside its scalar twin "
         "(the same config with a scalar output). `momba params` gives each critic's "
-        "parameters. Table: [critic_type.csv](tables/critic_type.csv).",
+        "parameters." + _table(figs, "critic_type"),
         "",
         fmt.md_table(
             ["cell", "architecture", "loss", "output", "critic width", "normalised HV [95% CI]"]
@@ -178,7 +192,38 @@ def ablation_markdown(
             ],
         ),
         "",
-        fmt.figure_links(figs.get("critic_type", []), out, "critic type"),
-        "",
+        *_figure(figs, "critic_type", out, "critic type"),
     ]
     return md
+
+
+def findings_markdown(analysis: Analysis, tables: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """The section "Beside the paper": each ablation finding of the paper and its verdict here.
+
+    Empty when the root has no ablation (:mod:`momba.report.findings`).
+    """
+    rows = tables.get("paper_findings") or []
+    ab = analysis.ablation
+    if not rows or ab is None:
+        return []
+    cells = ab.cells
+    steps = max(
+        (int(gs.group.final_step) for (_, lab), gs in analysis.groups.items() if lab == ab.base),
+        default=0,
+    )
+    tasks = sorted({t for c in cells for t in c.tasks})
+    return [
+        "## Beside the paper",
+        "",
+        "Each ablation finding of the paper, and what this root shows of it (normalised HV "
+        f"IQM [95% CI], 1 = `{ab.base}`; Shapley values in the same units). Two cells differ "
+        "only when their intervals do not overlap: an ordering *agrees* or *differs* then, "
+        "and *cannot be told apart* otherwise; a likeness is *consistent* while the intervals "
+        "overlap. " + scale_sentence(tasks, max(c.num_seeds for c in cells), steps),
+        "",
+        fmt.md_table(
+            ["the paper", "this root", "verdict"],
+            [[r["paper"], r["shows"], f"**{r['verdict']}**"] for r in rows],
+        ),
+        "",
+    ]

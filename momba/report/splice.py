@@ -12,8 +12,9 @@ they are given: ``momba.report.cli``'s ``_splice_command``.)
 
 :func:`splice` replaces what lies between them; :func:`marked` reads it back (the test of
 the committed results compares the two). The section is :func:`report_section`: the
-benchmark tables and the per-step tables, or with ``--x train_s`` the HV at equal training
-time, without its heading; its intervals come from the seeded bootstrap, so it is exactly
+benchmark tables and the per-step tables (and a root's ablation tables and the paper's findings
+beside them), or with ``--x train_s`` the HV at equal training time, without its heading; its
+intervals come from the seeded bootstrap, so it is exactly
 reproducible from the run folders.
 """
 
@@ -26,7 +27,13 @@ from typing import Any
 from momba.report import stats
 from momba.report.collect import collect
 from momba.report.protocol import cpu_text
+from momba.report.records import build_tables
 from momba.report.sections import equal_time_markdown, per_step_markdown
+from momba.report.sections_ablation import (
+    ablation_markdown,
+    findings_markdown,
+    norm_ablation_markdown,
+)
 from momba.report.sections_bench import benchmark_markdown, digest_markdown
 from momba.report.tables import analyse
 
@@ -139,11 +146,29 @@ def report_section(
             *benchmark_markdown(analysis)[1:],
             "**Scores at each evaluation step.**",
             *per_step_markdown(analysis)[1:],
+            *_ablation_parts(analysis),
         ]
     else:
         parts = equal_time_markdown(analysis, table_link=False)[1:]
     lines = "\n".join(parts).strip("\n").splitlines()
     return [*lines, "", *provenance_lines(root)]
+
+
+def _ablation_parts(analysis: Any) -> list[str]:
+    """The ablation sections a document keeps; none when the root has no ablation.
+
+    Cells, Shapley values, critic type and the paper's findings, one heading level down and
+    without figures (they stay in the report folder).
+    """
+    if analysis.ablation is None:
+        return []
+    tables, out = build_tables(analysis), Path(".")
+    lines = [
+        *norm_ablation_markdown(analysis, tables, None, out),
+        *ablation_markdown(analysis, tables, None, out),
+        *findings_markdown(analysis, tables),
+    ]
+    return ["#" + line if line.startswith("## ") else line for line in lines]
 
 
 def provenance_lines(root: str | Path) -> list[str]:

@@ -856,3 +856,10 @@ def test_load_log_flags_trials_beside_other_work(bench_root, tmp_path):
         "1 of 2 logged trials beside other work (other processes' mean share of the CPU up to 8%)"
     )
     assert "beside other work" not in sweep_flag(b, ENV_B)
+    # the provenance table beside the spliced sections: each trial's share, over its minutes
+    from momba.report.splice import provenance_lines
+
+    rows = {line.split(" | ")[0]: line for line in provenance_lines(root) if line.startswith("| `")}
+    assert rows[f"| `momba-cpu/{slug}/seed_0`"].endswith("| 8% (1 min) ⚠ |")
+    assert rows[f"| `capql-mb/{slug}/seed_1`"].endswith("| 0% (1 min) |")
+    assert rows[f"| `capql-mb/{slug}/seed_0`"].endswith("| not logged |")

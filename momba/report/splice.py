@@ -24,6 +24,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from momba.experiments.cpu_load import BESIDE_SHARE, LOG_NAME, read_log
 from momba.report import stats
 from momba.report.collect import collect
 from momba.report.protocol import cpu_text
@@ -176,14 +177,34 @@ def provenance_lines(root: str | Path) -> list[str]:
 
     One row per folder holding a ``config.json`` (sorted by path): its path under ``root``,
     the commit it ran at, and the CPU (model, cores, the widest vector instruction set
-    among AVX-512 and AVX2), from the ``provenance`` record (``momba.provenance``).
+    among AVX-512 and AVX2), from the ``provenance`` record (``momba.provenance``). With a
+    load log (``ROOT/cpu_load.csv``, :mod:`momba.experiments.cpu_load`), a column says how
+    much of the CPU other processes took while the trial trained, over how long the log saw it.
     """
     root = Path(root)
-    rows = ["| trial | commit | CPU |", "|---|---|---|"]
+    log = root / LOG_NAME
+    loads = read_log(log) if log.is_file() else None
+    head = ["trial", "commit", "CPU"] + ([] if loads is None else ["other work (logged)"])
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for config in sorted(root.rglob("config.json")):
         record = json.loads(config.read_text()).get("provenance") or {}
         git, cpu = record.get("git") or {}, record.get("cpu") or {}
         commit = (git.get("commit") or "?")[:7] + (" (dirty)" if git.get("dirty") else "")
-        where = cpu_text(cpu)
-        rows.append(f"| `{config.parent.relative_to(root)}` | {commit} | {where} |")
-    return ["Where each trial was made (`config.json`'s provenance):", "", *rows]
+        trial = config.parent.relative_to(root).as_posix()
+        cells = [f"`{trial}`", commit, cpu_text(cpu)]
+        if loads is not None:
+            load = loads.get(trial)
+            cells.append(
+                "not logged"
+                if load is None
+                else f"{load.other_share:.0%} ({load.seconds / 60:.0f} min)"
+                + (" ⚠" if load.beside_other_work else "")
+            )
+        rows.append("| " + " | ".join(cells) + " |")
+    intro = "Where each trial was made (`config.json`'s provenance)"
+    if loads is not None:
+        intro += (
+            f", and other processes' mean share of the CPU while it trained (`{LOG_NAME}`; ⚠ "
+            f"above {BESIDE_SHARE:.0%}, beside other work)"
+        )
+    return [intro + ":", "", *rows]

@@ -337,6 +337,7 @@ def test_the_paper_s_findings_read_off_the_known_game(equal_seeds):
     assert "### Beside the paper" in text and "### Critic type" in text
     assert "| FN + ON + WN together beat no normalisation |" in text
     assert "tables/" not in text and "figures/" not in text
+    assert "**Claims**" not in text  # the benchmark's protocol is not this root's
 
 
 def test_findings_need_intervals_apart_and_say_what_did_not_run(tmp_path, configs):

@@ -12,10 +12,10 @@ they are given: ``momba.report.cli``'s ``_splice_command``.)
 
 :func:`splice` replaces what lies between them; :func:`marked` reads it back (the test of
 the committed results compares the two). The section is :func:`report_section`: the
-benchmark tables and the per-step tables (and a root's ablation tables and the paper's findings
-beside them), or with ``--x train_s`` the HV at equal training time, without its heading; its
-intervals come from the seeded bootstrap, so it is exactly
-reproducible from the run folders.
+benchmark tables and the per-step tables (for a root with an ablation of its reference: the
+ablation tables and the paper's findings instead), or with ``--x train_s`` the HV at equal
+training time, without its heading; its intervals come from the seeded bootstrap, so it is
+exactly reproducible from the run folders.
 """
 
 from __future__ import annotations
@@ -108,7 +108,8 @@ def report_section(
     """The section of ``momba report ROOT --reference REFERENCE [OPTIONS]`` a document keeps.
 
     ``x="step"``: :func:`momba.report.page.benchmark_markdown` (docs/protocol.md §4–§6) then
-    :func:`momba.report.page.per_step_markdown` (the scores at each evaluation step);
+    :func:`momba.report.page.per_step_markdown` (the scores at each evaluation step), or for a
+    root with an ablation of its reference its studies (:func:`_ablation_parts`);
     ``x="train_s"``: :func:`momba.report.page.equal_time_markdown` (HV at equal training
     time). Each without its ``##`` heading (the document has its own), trailing blank lines
     dropped, then :func:`provenance_lines`. The intervals come from the seeded bootstrap
@@ -142,12 +143,13 @@ def report_section(
     )
     if digest:
         return "\n".join(digest_markdown(analysis)).strip("\n").splitlines()
-    if x == "step":
+    if x == "step" and analysis.ablation is not None:  # an ablation's root: its studies
+        parts = _ablation_parts(analysis)
+    elif x == "step":
         parts = [
             *benchmark_markdown(analysis)[1:],
             "**Scores at each evaluation step.**",
             *per_step_markdown(analysis)[1:],
-            *_ablation_parts(analysis),
         ]
     else:
         parts = equal_time_markdown(analysis, table_link=False)[1:]
@@ -156,13 +158,11 @@ def report_section(
 
 
 def _ablation_parts(analysis: Any) -> list[str]:
-    """The ablation sections a document keeps; none when the root has no ablation.
+    """The ablation sections a document keeps of a root with an ablation of its reference.
 
     Cells, Shapley values, critic type and the paper's findings, one heading level down and
     without figures (they stay in the report folder).
     """
-    if analysis.ablation is None:
-        return []
     tables, out = build_tables(analysis), Path(".")
     lines = [
         *norm_ablation_markdown(analysis, tables, None, out),

@@ -357,4 +357,6 @@ def test_findings_need_intervals_apart_and_say_what_did_not_run(tmp_path, config
     got = findings(analysis.ablation, analysis.norm_ablation)
     assert got[0].verdict == "not measured" and "eight" in got[0].shows
     assert got[5].verdict == "not measured" and "vector" in got[5].shows
-    assert got[2].verdict == "agrees"  # the 2 x 2 ran whole
+    # the 2 x 2 ran whole, on one seed: its points are no intervals, so nothing is decided
+    assert got[2].verdict == "not decidable (one seed: no interval)"
+    assert got[2].shows.startswith("Simba + CE 1.00 [1.00, 1.00]")

@@ -12,7 +12,8 @@ normalised HV IQMs with 95% stratified-bootstrap intervals) and Shapley values
 intervals do not overlap. A finding of an ordering ("A above B") *agrees* when A's interval
 lies above B's, *differs* when it lies below, and *cannot be told apart* when they overlap; a
 finding of a likeness ("A matches B") is *consistent* when they overlap and *differs* when
-they do not. A finding whose cells did not run is *not measured*.
+they do not. A finding whose cells did not run is *not measured*; with one seed per task none
+is decidable.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ AGREES, DIFFERS, APART, CONSISTENT, UNMEASURED = (
     "consistent",
     "not measured",
 )
+#: The verdict of every measured finding while a cell has one seed (no interval).
+UNDECIDABLE = "not decidable (one seed: no interval)"
 
 #: The paper's share of the normalisation gain that observation normalisation carries.
 PAPER_ON_SHARE = 0.55
@@ -43,8 +46,8 @@ class Finding:
     Attributes:
         paper: the finding, as the paper states it.
         shows: what the root shows, with its intervals (normalised HV: 1 is the base).
-        verdict: :data:`AGREES`, :data:`DIFFERS`, :data:`APART`, :data:`CONSISTENT` or
-            :data:`UNMEASURED` (see the module's docstring).
+        verdict: :data:`AGREES`, :data:`DIFFERS`, :data:`APART`, :data:`CONSISTENT`,
+            :data:`UNMEASURED` or :data:`UNDECIDABLE` (see the module's docstring).
     """
 
     paper: str
@@ -172,8 +175,13 @@ def _vector_like_scalar(ab: Ablation | None) -> Finding:
 
 
 def findings(ab: Ablation | None, norm: NormAblation | None) -> list[Finding]:
-    """Every finding of the paper's ablations, in the paper's order, read off one root."""
-    return [
+    """Every finding of the paper's ablations, in the paper's order, read off one root.
+
+    With one seed per task a resampled seed is the seed itself, so an "interval" is a point
+    and any gap would pass for a difference: every measured finding is then
+    :data:`UNDECIDABLE`, with what the seed shows.
+    """
+    out = [
         _on_share(norm),
         _norms_beat_none(ab),
         _simba_ce_best(ab),
@@ -181,6 +189,14 @@ def findings(ab: Ablation | None, norm: NormAblation | None) -> list[Finding]:
         _mlp_ce_vs_simba_mse(ab),
         _vector_like_scalar(ab),
     ]
+    seeds = [c.num_seeds for c in (ab.cells if ab is not None else [])]
+    seeds += [score.num_seeds for _, score in (norm.cells.values() if norm is not None else [])]
+    if seeds and min(seeds) < 2:
+        out = [
+            f if f.verdict == UNMEASURED else dataclasses.replace(f, verdict=UNDECIDABLE)
+            for f in out
+        ]
+    return out
 
 
 def scale_sentence(tasks: Sequence[str], seeds: int, steps: int) -> str:

@@ -1,5 +1,5 @@
-"""The committed results (results/learning, results/cpu_screen, results/cpu_time,
-results/past_the_trap): complete, traceable, and what docs/results.md says."""
+"""The committed results (results/benchmark, results/ablations, results/learning, ...): complete,
+traceable, and what docs/results.md says."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ DOC = ROOT / "docs" / "results.md"
 #: (``momba report --x``) of the sections docs/results.md keeps of it.
 COMMITTED = {
     "benchmark": ("sweeps/benchmark.yaml", ("step",)),
+    "ablations": ("sweeps/ablations.yaml", ("step",)),
     "demo": ("sweeps/demo.yaml", ("step",)),
     "learning": ("sweeps/learning.yaml", ("step",)),
     "cpu_screen": ("sweeps/cpu_screen.yaml", ("train_s", "step")),
@@ -30,7 +31,7 @@ COMMITTED = {
 }
 REFERENCE = "capql-mb"
 #: A root's own reference where it has no capql-mb run.
-REFERENCES = {"demo": "momba"}
+REFERENCES = {"demo": "momba", "ablations": "momba-cpu"}
 
 
 #: Roots whose sections are read against their sweep file's plan (``momba report --plan``):

@@ -3,6 +3,7 @@ traceable, and what docs/results.md says."""
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 from pathlib import Path
@@ -56,8 +57,13 @@ def section(name: str, x: str, digest: bool = False) -> list[str]:
     return report_section(ROOT / "results" / name, reference, x, digest=digest, **plan)
 
 
+@functools.cache
 def sweep_trials(name: str) -> dict[Path, Config]:
-    """The trials of ``name``'s sweep file at the cpu scale, by folder under results/."""
+    """The trials of ``name``'s sweep file at the cpu scale, by folder under results/.
+
+    Cached: expanding a sweep file validates every trial's config, which took seconds per
+    committed trial when each test expanded it anew.
+    """
     sweep = load_sweep(ROOT / COMMITTED[name][0], "cpu", ROOT / "results" / name)
     return {Path(t.folder).resolve(): t.config for t in sweep.trials}
 

@@ -137,6 +137,12 @@ def test_read_log_weights_shares_and_splits_chunks(tmp_path):
     _write_log(bad, [("2026-12-24T10:00:00Z", TRIAL, "lots")])
     with pytest.raises(ValueError, match="bad.csv: line 2 is not a row of numbers; allowed"):
         read_log(bad)
+    bad.write_text(",".join(COLUMNS) + "\n2026-12-24T10:00:00Z,soon,2,2.0,x,1.8,0.0,0.1\n")
+    with pytest.raises(ValueError, match="bad.csv: line 2 is not a row of numbers; allowed"):
+        read_log(bad)  # an interval that is no number, on the first row
+    with pytest.raises(ValueError, match="bad.csv: line 2 is not a row of numbers"):
+        merge_log(bad, tmp_path / "merged.csv")  # the archive refuses it the same way
+    assert not (tmp_path / "merged.csv").exists()
 
 
 def test_merge_and_archive_keep_every_interval(tmp_path):

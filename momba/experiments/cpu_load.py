@@ -101,11 +101,11 @@ def processes() -> dict[int, Process]:
         try:
             stat = (entry / "stat").read_text()
             raw = (entry / "cmdline").read_bytes()
-        except OSError:
+            rest = stat[stat.rfind(")") + 2 :].split()  # after "pid (comm) "; comm: any text
+            ppid, utime, stime, start = (int(rest[i]) for i in (1, 11, 12, 19))
+        except (OSError, IndexError, ValueError):  # gone mid-read, or a line not of this form
             continue
-        rest = stat[stat.rfind(")") + 2 :].split()  # after "pid (comm) "; comm may hold spaces
         pid = int(entry.name)
-        ppid, utime, stime, start = int(rest[1]), int(rest[11]), int(rest[12]), int(rest[19])
         cmdline = raw.replace(b"\0", b" ").decode(errors="replace").strip()
         out[pid] = Process(pid, ppid, start, (utime + stime) / _TICK, cmdline)
     return out
@@ -256,6 +256,30 @@ class TrialLoad:
         return self.other_share > BESIDE_SHARE
 
 
+def _rows(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a log as written, each checked; ``ValueError`` (one line) for a bad file."""
+    try:
+        with Path(path).open(newline="") as f:
+            reader = csv.DictReader(f)
+            if tuple(reader.fieldnames or ()) != COLUMNS:
+                raise ValueError(f"{path}: columns {reader.fieldnames}; allowed: {list(COLUMNS)}")
+            rows = []
+            for row in reader:
+                try:
+                    numbers = [float(row[c]) for c in ("interval_s", "cores", "other_cores")]
+                except (TypeError, ValueError):
+                    numbers = [math.nan]
+                if not all(math.isfinite(x) and x >= 0 for x in numbers) or numbers[1] < 1:
+                    raise ValueError(
+                        f"{path}: line {reader.line_num} is not a row of numbers; allowed: "
+                        f"seconds, cores and shares, as {LOG_NAME} writes them"
+                    )
+                rows.append(row)
+    except (OSError, KeyError, csv.Error) as e:
+        raise ValueError(f"{path}: not a readable {LOG_NAME} ({e})") from None
+    return rows
+
+
 def read_log(path: str | Path) -> dict[str, TrialLoad]:
     """Each run folder's load in a log: ``{"<label>/<env slug>/seed_<k>": TrialLoad}``.
 
@@ -263,30 +287,15 @@ def read_log(path: str | Path) -> dict[str, TrialLoad]:
     trained together. Raises ``ValueError`` (one line) for a file that is not such a log.
     """
     sums: dict[str, list[float]] = {}
-    try:
-        with Path(path).open(newline="") as f:
-            reader = csv.DictReader(f)
-            if tuple(reader.fieldnames or ()) != COLUMNS:
-                raise ValueError(f"{path}: columns {reader.fieldnames}; allowed: {list(COLUMNS)}")
-            for row in reader:
-                if not row["trial"]:
-                    continue
-                try:
-                    wall, cores = float(row["interval_s"]), int(row["cores"])
-                    share = float(row["other_cores"]) / cores
-                except (TypeError, ValueError, ZeroDivisionError):
-                    share = math.nan
-                if not (math.isfinite(wall) and math.isfinite(share) and wall >= 0):
-                    raise ValueError(
-                        f"{path}: line {reader.line_num} is not a row of numbers; allowed: "
-                        f"seconds, cores and shares, as {LOG_NAME} writes them"
-                    )
-                for folder in _folders(row["trial"]):
-                    s = sums.setdefault(folder, [0, 0.0, 0.0, 0.0])
-                    s[0], s[1], s[2] = s[0] + 1, s[1] + wall, s[2] + share * wall
-                    s[3] = max(s[3], share)
-    except (OSError, KeyError, csv.Error) as e:
-        raise ValueError(f"{path}: not a readable {LOG_NAME} ({e})") from None
+    for row in _rows(path):
+        if not row["trial"]:
+            continue
+        wall = float(row["interval_s"])
+        share = float(row["other_cores"]) / float(row["cores"])
+        for folder in _folders(row["trial"]):
+            s = sums.setdefault(folder, [0, 0.0, 0.0, 0.0])
+            s[0], s[1], s[2] = s[0] + 1, s[1] + wall, s[2] + share * wall
+            s[3] = max(s[3], share)
     return {
         k: TrialLoad(int(n), round(w, 1), s / w if w else 0.0, m)
         for k, (n, w, s, m) in sums.items()
@@ -303,9 +312,7 @@ def merge_log(source: str | Path, dest: str | Path) -> bool:
     rows = {}
     for path in (dest, source):
         if Path(path).is_file():
-            read_log(path)  # the same one-line error for a bad file
-            with Path(path).open(newline="") as f:
-                rows.update({tuple(r.values()): r for r in csv.DictReader(f)})
+            rows.update({tuple(r.values()): r for r in _rows(path)})
     ordered = [rows[k] for k in sorted(rows, key=lambda k: (k[0], k[4]))]
     out = io.StringIO()
     writer = csv.DictWriter(out, fieldnames=COLUMNS, lineterminator="\n")

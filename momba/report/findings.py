@@ -65,6 +65,11 @@ def order(a: Estimate, b: Estimate) -> str:
     return AGREES if above(a, b) else DIFFERS if above(b, a) else APART
 
 
+def every(verdicts: Sequence[str]) -> str:
+    """The verdict on "above each of these": differs if one differs, agrees if all agree."""
+    return DIFFERS if DIFFERS in verdicts else AGREES if set(verdicts) == {AGREES} else APART
+
+
 def _ci(e: Estimate) -> str:
     return f"{e.point:.2f} [{e.low:.2f}, {e.high:.2f}]"
 
@@ -98,7 +103,7 @@ def _simba_ce_best(ab: Ablation | None) -> Finding:
     if base is None or any(o is None for o in others):
         return Finding(paper, "the 2 × 2 did not run whole", UNMEASURED)
     verdicts = [order(base.estimate, o.estimate) for o in others]
-    verdict = DIFFERS if DIFFERS in verdicts else AGREES if set(verdicts) == {AGREES} else APART
+    verdict = every(verdicts)
     shows = "; ".join([_cell(base, "Simba + CE"), *(_cell(o) for o in others)])
     return Finding(paper, shows, verdict)
 
@@ -116,7 +121,7 @@ def _ce_largest(ab: Ablation | None) -> Finding:
         )
     # "costs more" = the MSE cell's score is below each other single ablation's
     verdicts = [order(s.estimate, mse.estimate) for s in singles]
-    verdict = DIFFERS if DIFFERS in verdicts else AGREES if set(verdicts) == {AGREES} else APART
+    verdict = every(verdicts)
     shows = "; ".join([_cell(mse, "Simba + MSE"), *(_cell(s) for s in singles)])
     return Finding(paper, shows, verdict)
 
@@ -145,7 +150,7 @@ def _on_share(norm: NormAblation | None) -> Finding:
     on = norm.shapley["ON"]
     rest = [e for p, e in norm.shapley.items() if p != "ON"]
     verdicts = [order(on, e) for e in rest]
-    verdict = DIFFERS if DIFFERS in verdicts else AGREES if set(verdicts) == {AGREES} else APART
+    verdict = every(verdicts)
     share = norm.share("ON")
     shows = "; ".join(f"{p} {_ci(e)}" for p, e in norm.shapley.items()) + (
         f"; ON's share {share:.0%} of v(all) − v(none) = {norm.total:.2f}"

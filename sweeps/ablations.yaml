@@ -34,7 +34,7 @@
 # Without them the sweep trains the base itself (6 trials), with the same result.
 #   momba sweep sweeps/ablations.yaml --scale cpu          # resumable; one trial at a time
 #   python -m momba.experiments.archive runs/ablations-cpu results/ablations
-#   momba report results/ablations                         # normalised by momba-cpu, the base
+#   momba report results/ablations --reference momba-cpu --plan sweeps/ablations.yaml --scale cpu
 # Trials run seed by seed, task by task, the 12 variants of one (task, seed) cell back to back
 # (seeds_per_trial 1), so a partly finished sweep has whole cells: after Walker2d seed 0 every
 # figure has one seed of one task, after seed 0 both tasks, and each later seed adds to all.

@@ -792,6 +792,8 @@ def test_digest_and_the_roots_own_throughput_file(bench_root, tmp_path):
     assert "capql-mb-60k" not in text and "| trial | commit | CPU |" not in text
     with pytest.raises(ValueError, match="--digest without --splice is invalid"):
         run(parser.parse_args(argv))
+    with pytest.raises(ValueError, match="--scale cpu is invalid without --plan"):
+        run(parser.parse_args([*argv, "--splice", str(doc), "--scale", "cpu"]))
 
 
 def test_plan_sets_the_tasks_and_seeds_a_claim_needs(bench_root, tmp_path):
@@ -814,6 +816,14 @@ def test_plan_sets_the_tasks_and_seeds_a_claim_needs(bench_root, tmp_path):
     assert b.counted == (ENV_A,) and "1 of 3 planned tasks counted (n = 3)" in b.claims[0].reason
     with pytest.raises(ValueError, match="--plan plans no trial labelled 'momba-fast'"):
         analyse(collect(bench_root), reference="momba-fast", reps=REPS, plan=plan)
+    # a scale that plans other cells (sweeps/ablations.yaml: cpu runs 2 of its 7 tasks)
+    assert len(read_plan("sweeps/ablations.yaml")["momba-cpu"][0]) == 7
+    assert read_plan("sweeps/ablations.yaml", "cpu")["momba-cpu"] == (
+        ("momba/Ant-v4", "momba/Walker2d-v4"),
+        (0, 1, 2),
+    )
+    with pytest.raises(ValueError, match="unknown scale 'gpu'; allowed: cpu"):
+        read_plan("sweeps/ablations.yaml", "gpu")
 
 
 def test_a_figure_saved_at_two_times_has_the_same_bytes(tmp_path, monkeypatch):

@@ -340,6 +340,31 @@ def test_the_paper_s_findings_read_off_the_known_game(equal_seeds):
     assert "**Claims**" not in text  # the benchmark's protocol is not this root's
 
 
+def test_findings_wait_for_every_trial_the_plan_holds(tmp_path, configs, equal_seeds):
+    """Two of the plan's three seeds on one of its two tasks: 24 of 72 trials, nothing decided."""
+    from momba.report.findings import findings, progress
+    from momba.report.protocol import read_plan
+    from momba.report.splice import report_section
+
+    plan = read_plan("sweeps/ablations.yaml", "cpu")  # 12 cells x 2 tasks x seeds 0-2
+    assert plan["momba-cpu-vector"] == ((ANT, WALKER), (0, 1, 2))
+    full = analyse(collect(equal_seeds), reps=REPS, plan=plan)
+    assert progress(full.collection, full.ablation, plan) == (72, 72)
+    part_root = build(tmp_path / "part", configs, cell_values(), envs=(WALKER,), seeds=(0, 1))
+    # a run the plan does not hold (seed 3) is not counted
+    make_run(part_root, dataclasses.replace(configs[(WALKER, "momba-cpu", 0)], seed=3), 4000.0)
+    part = analyse(collect(part_root), reps=REPS, plan=plan)
+    assert progress(part.collection, part.ablation, plan) == (24, 72)
+    so_far = ["agrees", "agrees", "agrees", "differs", "agrees", "differs"]  # the known game's
+    assert [f.verdict for f in findings(full.ablation, full.norm_ablation, (72, 72))] == so_far
+    got = [f.verdict for f in findings(part.ablation, part.norm_ablation, (24, 72))]
+    assert got == [f"not yet decidable (24 of 72 planned trials; so far: {v})" for v in so_far]
+    text = "\n".join(report_section(part_root, "momba-cpu", reps=REPS, plan=plan))
+    assert "**not yet decidable (24 of 72 planned trials; so far: differs)**" in text
+    # without a plan the same root decides, as before
+    assert [f.verdict for f in findings(part.ablation, part.norm_ablation)] == so_far
+
+
 def test_findings_need_intervals_apart_and_say_what_did_not_run(tmp_path, configs):
     from momba.report.findings import AGREES, APART, DIFFERS, findings, order
     from momba.report.stats import Estimate

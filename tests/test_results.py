@@ -35,9 +35,11 @@ REFERENCE = "capql-mb"
 REFERENCES = {"demo": "momba", "ablations": "momba-cpu"}
 
 
-#: Roots whose sections are read against their sweep file's plan (``momba report --plan``):
-#: a task counts for the protocol's claims only with every planned seed (docs/protocol.md).
-PLANNED = {"benchmark"}
+#: Roots whose sections are read against their sweep file's plan (``momba report --plan``),
+#: with the scale they were made at where it changes the plan (``--scale``): a task counts for
+#: the protocol's claims only with every planned seed (docs/protocol.md), and an ablation
+#: finding is decided only when every planned trial is in.
+PLANNED = {"benchmark": None, "ablations": "cpu"}
 README = ROOT / "README.md"
 
 
@@ -47,12 +49,16 @@ def command(name: str, x: str, digest: bool = False) -> str:
     text = f"momba report results/{name} --reference {reference}" + (" --digest" if digest else "")
     if x != "step":
         return text + f" --x {x}"
-    return text + (f" --plan {COMMITTED[name][0]}" if name in PLANNED else "")
+    if name not in PLANNED:
+        return text
+    scale = PLANNED[name]
+    return text + f" --plan {COMMITTED[name][0]}" + (f" --scale {scale}" if scale else "")
 
 
 def section(name: str, x: str, digest: bool = False) -> list[str]:
     """What that command writes between its markers, from the committed files alone."""
-    plan = {"plan": read_plan(ROOT / COMMITTED[name][0])} if name in PLANNED and x == "step" else {}
+    planned = name in PLANNED and x == "step"
+    plan = {"plan": read_plan(ROOT / COMMITTED[name][0], PLANNED[name])} if planned else {}
     reference = REFERENCES.get(name, REFERENCE)
     return report_section(ROOT / "results" / name, reference, x, digest=digest, **plan)
 

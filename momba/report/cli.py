@@ -105,6 +105,13 @@ REPORT_FLAGS: tuple[Flag, ...] = (
         metavar="SWEEP.yaml",
     ),
     Flag(
+        "--scale",
+        "with --plan: the sweep file's scale the results were made at, as `momba sweep "
+        "--scale` (default: its full scale; sweeps/ablations.yaml's cpu scale plans fewer "
+        "tasks and seeds)",
+        metavar="NAME",
+    ),
+    Flag(
         "--pace",
         "the equal-time table's pace-setter: T = its training time for 10k and 20k steps "
         "(default %(default)s)",
@@ -207,8 +214,10 @@ def bench_options(args: argparse.Namespace) -> dict[str, Any]:
     Raises:
         ValueError: one line, for a bad ``--curve-of``, ``--plan`` or ``--throughput``.
     """
+    if args.scale is not None and args.plan is None:
+        raise ValueError(f"--scale {args.scale} is invalid without --plan; allowed: with --plan")
     return {
-        "plan": read_plan(args.plan) if args.plan else None,
+        "plan": read_plan(args.plan, args.scale) if args.plan else None,
         "compare": args.compare,
         "curve_of": parse_curve_of(args.curve_of) if args.curve_of else None,
         "required_seeds": args.require_seeds,
@@ -223,7 +232,7 @@ def _splice_command(args: argparse.Namespace) -> str:
     Every option that changes the section is named, in a fixed order: ``--digest``, ``--x
     train_s`` (whose
     section, HV at equal training time from ``train_s``, no other option changes); else
-    ``--plan``, ``--throughput``, ``--compare``, ``--curve-of``, ``--require-seeds``,
+    ``--plan``, ``--scale``, ``--throughput``, ``--compare``, ``--curve-of``, ``--require-seeds``,
     ``--pace`` (not the default), ``--reps`` and ``--seed`` (not the defaults).
     """
     parts = [f"momba report {args.root} --reference {args.reference}"]
@@ -233,6 +242,8 @@ def _splice_command(args: argparse.Namespace) -> str:
         return " ".join([*parts, f"--x {args.x}"])
     if args.plan is not None:
         parts.append(f"--plan {args.plan}")
+    if args.scale is not None:
+        parts.append(f"--scale {args.scale}")
     if args.throughput is not None:
         parts.append(f"--throughput {args.throughput}")
     if args.compare:

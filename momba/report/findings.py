@@ -13,15 +13,17 @@ intervals do not overlap. A finding of an ordering ("A above B") *agrees* when A
 lies above B's, *differs* when it lies below, and *cannot be told apart* when they overlap; a
 finding of a likeness ("A matches B") is *consistent* when they overlap and *differs* when
 they do not. A finding whose cells did not run is *not measured*; with one seed per task none
-is decidable.
+is decidable, and while the sweep file's plan (``--plan``) is not all in, none is decided yet:
+the verdict says how many planned trials stand behind it and what it reads so far.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from momba.report.ablations import NORM_FIELDS, Ablation, AblationCell
+from momba.report.collect import Collection
 from momba.report.stats import Estimate
 from momba.report.studies import NormAblation
 
@@ -34,6 +36,12 @@ AGREES, DIFFERS, APART, CONSISTENT, UNMEASURED = (
 )
 #: The verdict of every measured finding while a cell has one seed (no interval).
 UNDECIDABLE = "not decidable (one seed: no interval)"
+
+
+def pending(done: int, planned: int, so_far: str) -> str:
+    """The verdict of a measured finding while ``done`` of ``planned`` trials are in."""
+    return f"not yet decidable ({done} of {planned} planned trials; so far: {so_far})"
+
 
 #: The paper's share of the normalisation gain that observation normalisation carries.
 PAPER_ON_SHARE = 0.55
@@ -179,12 +187,35 @@ def _vector_like_scalar(ab: Ablation | None) -> Finding:
     return Finding(paper, shows, DIFFERS if apart else CONSISTENT)
 
 
-def findings(ab: Ablation | None, norm: NormAblation | None) -> list[Finding]:
+def progress(
+    collection: Collection, ab: Ablation | None, plan: Mapping[str, tuple[Sequence[str], ...]]
+) -> tuple[int, int]:
+    """``(trials in, trials planned)`` of the ablation's cells by a sweep file's plan.
+
+    ``plan`` is :func:`momba.report.protocol.read_plan`'s ``{label: (tasks, seeds)}``; a
+    cell it does not plan is not counted, a run outside its tasks and seeds neither.
+    """
+    labels = {c.label for c in (ab.cells if ab is not None else [])} & set(plan)
+    planned = sum(len(plan[label][0]) * len(plan[label][1]) for label in labels)
+    done = {
+        (r.label, r.env_id, r.seed)
+        for r in collection.runs
+        if r.label in labels and r.env_id in plan[r.label][0] and r.seed in plan[r.label][1]
+    }
+    return len(done), planned
+
+
+def findings(
+    ab: Ablation | None, norm: NormAblation | None, trials: tuple[int, int] | None = None
+) -> list[Finding]:
     """Every finding of the paper's ablations, in the paper's order, read off one root.
 
     With one seed per task a resampled seed is the seed itself, so an "interval" is a point
     and any gap would pass for a difference: every measured finding is then
-    :data:`UNDECIDABLE`, with what the seed shows.
+    :data:`UNDECIDABLE`, with what the seed shows. ``trials`` (:func:`progress`): while
+    fewer than the planned trials are in, every measured finding is :func:`pending`. Over two
+    seeds a percentile bootstrap interval spans little more than the two values, so a gap
+    between two cells then may be chance; the plan's seeds are what the rule was set for.
     """
     out = [
         _on_share(norm),
@@ -201,6 +232,13 @@ def findings(ab: Ablation | None, norm: NormAblation | None) -> list[Finding]:
             f if f.verdict == UNMEASURED else dataclasses.replace(f, verdict=UNDECIDABLE)
             for f in out
         ]
+    if trials is not None and trials[0] < trials[1]:
+        out = [
+            f
+            if f.verdict == UNMEASURED
+            else dataclasses.replace(f, verdict=pending(*trials, f.verdict))
+            for f in out
+        ]
     return out
 
 
@@ -208,8 +246,9 @@ def scale_sentence(tasks: Sequence[str], seeds: int, steps: int) -> str:
     """What a root's scale can and cannot support, against the paper's 7 tasks × 10 seeds × 1M."""
     return (
         f"This root: {len(tasks)} task(s) ({', '.join(tasks)}), {seeds} seed(s), {steps:,} "
-        "steps; the paper: 7 tasks, 10 seeds, 1,000,000 steps. With so few seeds an interval "
-        "is wide, so only large gaps separate two cells: an overlap here is no evidence that "
-        "two cells are alike, and an early ranking (before the critics learn the whole "
-        "return range) may not be the ranking at the paper's budget."
+        "steps; the paper: 7 tasks, 10 seeds, 1,000,000 steps. Over so few seeds a bootstrap "
+        "interval spans little more than the seeds' own values: it can be narrow by chance, "
+        "so a gap between two cells is weak evidence that they differ and an overlap no "
+        "evidence that they are alike; and an early ranking (before the critics learn the "
+        "whole return range) may not be the ranking at the paper's budget."
     )

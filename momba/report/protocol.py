@@ -154,16 +154,18 @@ def read_throughput(path: str | Path) -> Throughput:
 Plan = dict[str, tuple[tuple[str, ...], tuple[int, ...]]]
 
 
-def read_plan(path: str | Path) -> Plan:
-    """The tasks and seeds a sweep file plans for each label (``--plan``).
+def read_plan(path: str | Path, scale: str | None = None) -> Plan:
+    """The tasks and seeds a sweep file plans for each label (``--plan``, ``--scale``).
 
-    Read with :func:`momba.experiments.spec.load_sweep` (its full scale: a scale changes
-    steps and resources, not which cells run).
+    Read with :func:`momba.experiments.spec.load_sweep` at ``scale`` (default: its full
+    scale). Give the scale the results were made at where it changes which cells run:
+    sweeps/ablations.yaml's ``cpu`` scale plans 2 tasks x 3 seeds of its 7 x 10;
+    sweeps/benchmark.yaml's scales change steps only.
 
     Raises:
-        ValueError: one line, for a file that is not a valid sweep file.
+        ValueError: one line, for a file that is not a valid sweep file or a scale it lacks.
     """
-    sweep = load_sweep(path)
+    sweep = load_sweep(path, scale)
     cells: dict[str, tuple[set[str], set[int]]] = {}
     for trial in sweep.trials:
         tasks, seeds = cells.setdefault(trial.config.label, (set(), set()))

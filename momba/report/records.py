@@ -9,7 +9,7 @@ from typing import Any
 from momba.report import ablations, fmt
 from momba.report.benchmark import Benchmark, sweep_flag
 from momba.report.collect import reported
-from momba.report.findings import findings
+from momba.report.findings import findings, progress
 from momba.report.tables import Analysis
 
 #: The tables of the benchmark section (docs/protocol.md §4–§6, :mod:`momba.report.benchmark`).
@@ -164,7 +164,14 @@ def _findings_records(analysis: Analysis) -> list[dict[str, Any]]:
     """The paper's ablation findings and their verdicts here; none without an ablation."""
     if analysis.ablation is None:
         return []
-    return [dataclasses.asdict(f) for f in findings(analysis.ablation, analysis.norm_ablation)]
+    trials = (
+        None
+        if analysis.plan is None
+        else progress(analysis.collection, analysis.ablation, analysis.plan)
+    )
+    return [
+        dataclasses.asdict(f) for f in findings(analysis.ablation, analysis.norm_ablation, trials)
+    ]
 
 
 def _critic_size_records(analysis: Analysis) -> list[dict[str, Any]]:

@@ -169,6 +169,7 @@ class Analysis:
         benchmark: docs/protocol.md §4–§6 (:mod:`momba.report.benchmark`): the tables at the
             reference step, the probability of improvement, the profiles, the equal-time
             table of a throughput file and the claims digest.
+        plan: ``{label: (tasks, seeds)}`` a sweep file plans (``--plan``), or ``None``.
     """
 
     collection: Collection
@@ -187,6 +188,7 @@ class Analysis:
     equal_time: dict[str, EqualTime] = dataclasses.field(default_factory=dict)
     ablation: Ablation | None = None
     benchmark: Any = None
+    plan: dict[str, Any] | None = None
 
     @property
     def labels(self) -> list[str]:
@@ -253,7 +255,7 @@ def analyse(
         ([], ()),
         notes,
     )
-    analysis.x = x
+    analysis.x, analysis.plan = x, plan
     _studies(analysis)
     if throughput is None:  # docs/protocol.md §5: the file is committed beside the trials
         throughput = benchmark.default_throughput(collection.root)

@@ -18,10 +18,12 @@ The CPU model, flags and load average are printed at the start and the end and w
 the JSON, with the share of the machine's CPU that *other* processes used while it ran
 (``other_cpu_share``, from ``/proc/stat`` less this process's own CPU time): the load
 average lags by minutes, so it reads high just after other work stopped, while the share
-says whether anything else ran during the measurement. ``momba report ROOT --throughput
-FILE.json`` reads the JSON (:func:`momba.report.benchmark.read_throughput`). At the defaults
-(7 tasks x 3 methods) it took 201 s on the 2-core AMD EPYC of results/benchmark;
-``--quick`` times one short segment of one task.
+says whether anything else ran during the measurement. ``--out FILE.json`` adds the run to
+the file's list of runs (``momba-throughput/2``; a new file has one): a run is one sample of
+a machine whose speed drifts between sessions, and ``momba report ROOT --throughput
+FILE.json`` (:func:`momba.report.protocol.read_throughput`) takes each cell's median over
+the quiet runs. At the defaults (7 tasks x 3 methods) a run took 201-225 s on the 2-core AMD
+EPYC of results/benchmark; ``--quick`` times one short segment of one task.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ import numpy as np
 
 from momba.experiments.cpu_load import machine_busy_seconds
 from momba.provenance import cpu_info, describe_machine, library_versions
-from momba.report.benchmark import THROUGHPUT_FORMAT
+from momba.report.protocol import THROUGHPUT_FORMAT, read_throughput_runs
 
 #: The benchmark's seven tasks (sweeps/benchmark.yaml).
 TASKS = (
@@ -182,7 +184,7 @@ def measure(
     ``steps`` steps of every method in turn.
 
     Returns:
-        ``{"format", "machine", "cpu", "libraries", "load_average": {"start", "end"},
+        ``{"machine", "cpu", "libraries", "load_average": {"start", "end"},
         "other_cpu_share", "steps", "rounds", "seed",
         "seconds_per_1000_steps": {env: {method: median}},
         "segments_s": {env: {method: [s, ...]}}, "wall_s"}``.
@@ -209,7 +211,6 @@ def measure(
     if share is not None:
         machine += f"; other processes used {share:.0%} of the CPU during the run"
     record = {
-        "format": THROUGHPUT_FORMAT,
         "machine": machine,
         "cpu": cpu_info(),
         "libraries": library_versions(),
@@ -245,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=120, help="timed steps per segment")
     parser.add_argument("--rounds", type=int, default=3, help="segments per (task, method)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, help="write the JSON here")
+    parser.add_argument("--out", type=Path, help="add the run to this JSON file's runs")
     parser.add_argument(
         "--quick", action="store_true", help="one round of 20 steps on the first task (tests)"
     )
@@ -262,11 +263,19 @@ def main(argv: list[str] | None = None) -> int:
             f"--steps {steps} --rounds {rounds} is invalid; allowed: both >= 1 and "
             f"steps x rounds below {RUN_STEPS - WARMUP - 1000}"
         )
+    try:  # before measuring: a file of another format fails at once
+        earlier = read_throughput_runs(args.out) if args.out is not None else []
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
     record = measure(tasks, methods, steps, rounds, args.seed)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(record, indent=1) + "\n")
-        print(f"wrote {args.out}")
+        runs = [*earlier, record]
+        text = json.dumps({"format": THROUGHPUT_FORMAT, "runs": runs}, indent=1) + "\n"
+        tmp = args.out.with_name(args.out.name + ".tmp")
+        tmp.write_text(text)
+        tmp.replace(args.out)  # a crash mid-write leaves the earlier runs whole
+        print(f"wrote {args.out} (run {len(runs)} of the file)")
     return 0
 
 

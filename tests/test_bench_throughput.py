@@ -37,8 +37,10 @@ def test_quick_run_writes_what_the_report_reads(throughput, tmp_path, capsys):
     out = tmp_path / "throughput.json"
     argv = ["--quick", "--tasks", ENV_A, "--methods", "momba-cpu", "--out", str(out)]
     assert throughput.main(argv) == 0
-    record = json.loads(out.read_text())
-    assert record["format"] == THROUGHPUT_FORMAT and record["steps"] == 20
+    written = json.loads(out.read_text())
+    assert written["format"] == THROUGHPUT_FORMAT and len(written["runs"]) == 1
+    (record,) = written["runs"]
+    assert record["steps"] == 20
     assert record["rounds"] == 1 and record["machine"].startswith("cpu ")
     assert record["cpu"]["model"] and set(record["load_average"]) == {"start", "end"}
     assert 0.0 <= record["other_cpu_share"] <= 1.0
@@ -48,14 +50,17 @@ def test_quick_run_writes_what_the_report_reads(throughput, tmp_path, capsys):
     # segments_s keeps 0.1 ms: the figure is the unrounded segment per 1000 steps
     assert segment > 0 and per_1000 == pytest.approx(1000 * segment / 20, abs=1000 * 5e-5 / 20)
     assert "s per 1000 steps: momba-cpu" in capsys.readouterr().out
-    # the report reads it: momba-cpu, the pace-setter, reaches exactly N steps in T = N c
+    # the report reads it: momba-cpu, the pace-setter, reaches exactly N steps in T = N c.
+    # The share is this machine's now (a test run beside other work is not quiet): set quiet
+    written["runs"][0]["other_cpu_share"] = 0.0
+    out.write_text(json.dumps(written))
     tp = read_throughput(out)
     assert tp.per_step(ENV_A, "momba-cpu") == pytest.approx(per_1000 / 1000)
     results = tmp_path / "results"
     for label in ("capql-mb", "momba-cpu"):
         _bench_run(results, ENV_A, label, 0, 20000)
     both = json.loads(out.read_text())
-    both["seconds_per_1000_steps"][ENV_A]["capql-mb"] = per_1000 / 2  # twice as fast
+    both["runs"][0]["seconds_per_1000_steps"][ENV_A]["capql-mb"] = per_1000 / 2  # twice as fast
     out.write_text(json.dumps(both))
     analysis = analyse(
         collect(results), reference="capql-mb", reps=20, throughput=read_throughput(out)
@@ -64,6 +69,17 @@ def test_quick_run_writes_what_the_report_reads(throughput, tmp_path, capsys):
     assert rows[(10000, "momba-cpu")].read_step == 10000
     assert rows[(10000, "capql-mb")].step == pytest.approx(20000.0)
     assert rows[(20000, "capql-mb")].capped  # 40,000 steps: past its last evaluation
+    # a second run is added to the file, the first kept as it was
+    assert throughput.main(argv) == 0
+    again = json.loads(out.read_text())
+    assert len(again["runs"]) == 2 and again["runs"][0] == both["runs"][0]
+    again["runs"][1]["other_cpu_share"] = 0.0
+    out.write_text(json.dumps(again))
+    assert len(read_throughput(out).runs) == 2
+    # a file of another format is refused before any measuring
+    out.write_text(json.dumps({"format": "momba-throughput/1"}))
+    with pytest.raises(SystemExit, match="has format 'momba-throughput/1'; allowed"):
+        throughput.main(argv)
 
 
 def test_other_processes_cpu_share_by_hand_and_live(throughput):

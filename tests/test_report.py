@@ -602,10 +602,14 @@ def bench_root(tmp_path_factory):
     throughput.write_text(
         json.dumps(
             {
-                "format": "momba-throughput/1",
-                "machine": "cpu Test CPU (2 cores; avx2)",
-                "cpu": {"model": "Test CPU", "cores": 2, "features": ["avx2"]},
-                "seconds_per_1000_steps": {ENV_A: THROUGHPUT},
+                "format": "momba-throughput/2",
+                "runs": [
+                    {
+                        "machine": "cpu Test CPU (2 cores; avx2)",
+                        "cpu": {"model": "Test CPU", "cores": 2, "features": ["avx2"]},
+                        "seconds_per_1000_steps": {ENV_A: THROUGHPUT},
+                    }
+                ],
             }
         )
     )
@@ -745,7 +749,7 @@ def test_benchmark_section_cli_and_splice(bench_root, tmp_path):
     base = [*argv[:6], "--reference", "capql-mb"]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"format": "other"}))
-    with pytest.raises(ValueError, match="has format 'other'; allowed: 'momba-throughput/1'"):
+    with pytest.raises(ValueError, match="has format 'other'; allowed: .*'momba-throughput/2'"):
         run(parser.parse_args([*base, "--throughput", str(bad)]))
     with pytest.raises(ValueError, match="--curve-of 'capql-mb' is invalid"):
         run(parser.parse_args([*base, "--curve-of", "capql-mb"]))
@@ -764,6 +768,60 @@ def test_a_task_whose_reference_hv_is_zero_does_not_count(tmp_path, monkeypatch)
     assert any("mean HV at 20000 steps is 0, not > 0" in n for n in analysis.notes)
     assert b.claims[0].verdict == "not yet decidable"
     assert b.scores[(ENV_A, "momba-cpu")].hv_mean.point == pytest.approx(3 * 1.5 * 20000.0)
+
+
+def test_equal_time_takes_the_median_of_the_quiet_throughput_runs(bench_root, tmp_path):
+    """Two quiet runs (capql-mb 12 and 18 s / 1k steps) and one beside other work (left out)."""
+    from momba.report.benchmark import read_throughput
+    from momba.report.splice import report_section
+
+    cpu = {"model": "Test CPU", "cores": 2, "features": ["avx2"]}
+    runs = [
+        {"machine": "m1", "cpu": cpu, "seconds_per_1000_steps": {ENV_A: THROUGHPUT}},
+        {
+            "machine": "m2",
+            "cpu": cpu,
+            "other_cpu_share": 0.0,
+            "seconds_per_1000_steps": {ENV_A: THROUGHPUT | {"capql-mb": 18.0}},
+        },
+        {
+            "machine": "m3",
+            "cpu": cpu,
+            "other_cpu_share": 0.3,
+            "seconds_per_1000_steps": {ENV_A: THROUGHPUT | {"capql-mb": 100.0}},
+        },
+    ]
+    path = tmp_path / "throughput.json"
+    path.write_text(json.dumps({"format": "momba-throughput/2", "runs": runs}))
+    tp = read_throughput(path)
+    assert len(tp.runs) == 2 and tp.left_out == 1
+    assert tp.per_step(ENV_A, "capql-mb") == pytest.approx(0.015)  # median of 12 and 18 ms
+    assert tp.machine.startswith("2 run(s), c the median over them, on Test CPU, 2 cores, AVX2")
+    assert "in each: not recorded, 0%; 1 run(s) beside other work left out" in tp.machine
+    b = analyse(collect(bench_root), reference="capql-mb", reps=REPS, throughput=tp).benchmark
+    rows = {(r.n_steps, r.label): r for r in b.equal_time}
+    # N = 10k: T = 300 s of momba-cpu (30 ms a step in both runs). capql-mb at the median
+    # 15 ms reaches 20,000 steps (HV 2 x 20k); run 1 alone (12 ms) 25,000, run 2 (18 ms)
+    # 16,667, read at 15,000: the reading depends on the run
+    ref10 = rows[(10000, "capql-mb")]
+    assert ref10.step == pytest.approx(20000.0) and ref10.read_step == 20000
+    assert ref10.hv_mean == pytest.approx(2 * 20000.0)
+    assert ref10.run_reads == (25000, 15000) and not ref10.robust
+    assert rows[(10000, "momba-fast")].run_reads == (10000, 10000)  # the same in both
+    assert rows[(10000, "momba-fast")].robust
+    text = "\n".join(report_section(bench_root, "capql-mb", reps=REPS, throughput=tp))
+    assert "20,000 → 20,000 ‡" in text
+    assert f"‡ Steps read with each throughput run's c: {ENV_A} N = 10,000 `capql-mb`: " in text
+    assert "`capql-mb`: 25,000, 15,000" in text
+    # one-line errors: no runs, no quiet run, a share outside [0, 1]
+    for runs_, match in (
+        ([], "has no runs"),
+        ([runs[2]], "has no quiet run"),
+        ([runs[0] | {"other_cpu_share": 2}], "run 1 has other_cpu_share 2, not in"),
+    ):
+        path.write_text(json.dumps({"format": "momba-throughput/2", "runs": runs_}))
+        with pytest.raises(ValueError, match=match):
+            read_throughput(path)
 
 
 def test_digest_and_the_roots_own_throughput_file(bench_root, tmp_path):

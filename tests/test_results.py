@@ -29,17 +29,21 @@ COMMITTED = {
     "cpu_screen": ("sweeps/cpu_screen.yaml", ("train_s", "step")),
     "cpu_time": ("sweeps/cpu_time.yaml", ("train_s",)),
     "past_the_trap": ("sweeps/past_the_trap.yaml", ("step",)),
+    "xqc": ("sweeps/xqc_screen.yaml", ("step",)),
 }
 REFERENCE = "capql-mb"
 #: A root's own reference where it has no capql-mb run.
-REFERENCES = {"demo": "momba", "ablations": "momba-cpu"}
+REFERENCES = {"demo": "momba", "ablations": "momba-cpu", "xqc": "momba-cpu"}
+#: A root's compared variants (``momba report --compare``) where it names them: results/xqc
+#: is a benchmark of momba-xqc-cpu, not an ablation of momba-cpu.
+COMPARE = {"xqc": ("momba-xqc-cpu", "capql-mb")}
 
 
 #: Roots whose sections are read against their sweep file's plan (``momba report --plan``),
 #: with the scale they were made at where it changes the plan (``--scale``): a task counts for
 #: the protocol's claims only with every planned seed (docs/protocol.md), and an ablation
 #: finding is decided only when every planned trial is in.
-PLANNED = {"benchmark": None, "ablations": "cpu"}
+PLANNED = {"benchmark": None, "ablations": "cpu", "xqc": None}
 README = ROOT / "README.md"
 
 
@@ -49,18 +53,19 @@ def command(name: str, x: str, digest: bool = False) -> str:
     text = f"momba report results/{name} --reference {reference}" + (" --digest" if digest else "")
     if x != "step":
         return text + f" --x {x}"
-    if name not in PLANNED:
-        return text
-    scale = PLANNED[name]
-    return text + f" --plan {COMMITTED[name][0]}" + (f" --scale {scale}" if scale else "")
+    if name in PLANNED:
+        scale = PLANNED[name]
+        text += f" --plan {COMMITTED[name][0]}" + (f" --scale {scale}" if scale else "")
+    return text + (f" --compare {','.join(COMPARE[name])}" if name in COMPARE else "")
 
 
 def section(name: str, x: str, digest: bool = False) -> list[str]:
     """What that command writes between its markers, from the committed files alone."""
     planned = name in PLANNED and x == "step"
     plan = {"plan": read_plan(ROOT / COMMITTED[name][0], PLANNED[name])} if planned else {}
+    compare = {"compare": list(COMPARE[name])} if name in COMPARE and x == "step" else {}
     reference = REFERENCES.get(name, REFERENCE)
-    return report_section(ROOT / "results" / name, reference, x, digest=digest, **plan)
+    return report_section(ROOT / "results" / name, reference, x, digest=digest, **plan, **compare)
 
 
 @functools.cache

@@ -166,6 +166,8 @@ def run(args: argparse.Namespace) -> int:
     """
     import_rliable()  # the report extra, refused in one line before any work
     require("plotly", "report", "momba report")
+    if args.scale is not None and args.plan is None:
+        raise ValueError(f"--scale {args.scale} is invalid without --plan; allowed: with --plan")
     out = args.out if args.out is not None else args.root / "report"
     check_writable(out, "--out", directory=True)  # before any run is read or figure drawn
     if args.reference is None:
@@ -214,8 +216,6 @@ def bench_options(args: argparse.Namespace) -> dict[str, Any]:
     Raises:
         ValueError: one line, for a bad ``--curve-of``, ``--plan`` or ``--throughput``.
     """
-    if args.scale is not None and args.plan is None:
-        raise ValueError(f"--scale {args.scale} is invalid without --plan; allowed: with --plan")
     return {
         "plan": read_plan(args.plan, args.scale) if args.plan else None,
         "compare": args.compare,

@@ -13,7 +13,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from momba.experiments.cpu_load import LOG_NAME, read_log
+import numpy as np
+
+from momba.experiments.cpu_load import BESIDE_SHARE, LOG_NAME, read_log
 from momba.experiments.spec import load_sweep
 from momba.report.collect import Collection, Run
 
@@ -33,8 +35,8 @@ POI_THRESHOLD = 0.5
 MAX_TASKS_AGAINST = 2
 
 
-#: Format tag of a throughput file (``bench/throughput.py --out``).
-THROUGHPUT_FORMAT = "momba-throughput/1"
+#: Format tag of a throughput file (``bench/throughput.py --out``): a list of runs.
+THROUGHPUT_FORMAT = "momba-throughput/2"
 
 
 #: The naming convention of a curve variant: ``LABEL-<N>k``, runs of ``LABEL`` to N·1000 steps.
@@ -91,63 +93,163 @@ def curve_map(collection: Collection, curve_of: Mapping[str, str] | None = None)
 
 
 @dataclasses.dataclass(frozen=True)
-class Throughput:
-    """Training seconds per 1,000 steps of each method on each task (``bench/throughput.py``).
+class ThroughputRun:
+    """One run of ``bench/throughput.py``: seconds per 1,000 training steps per cell.
 
     Attributes:
-        path: the JSON file.
         machine: the line of :func:`momba.provenance.describe_machine` it was measured with.
         cpu: :func:`momba.provenance.cpu_info` of that machine.
+        other_share: the share of the cores other processes used during the run (``None``:
+            not recorded, a run made before the script measured it).
         seconds_per_1000: ``{env_id: {method: s}}``, training seconds per 1,000 steps after
             learning starts and compilation, evaluation excluded.
     """
 
-    path: Path
     machine: str
     cpu: dict[str, Any]
+    other_share: float | None
     seconds_per_1000: dict[str, dict[str, float]]
 
-    def per_step(self, env_id: str, method: str) -> float | None:
-        """Seconds per step of ``method`` on ``env_id``, ``None`` where it was not measured."""
-        value = self.seconds_per_1000.get(env_id, {}).get(method)
-        return None if value is None else value / 1000.0
+    @property
+    def quiet(self) -> bool:
+        """Whether no other work was recorded above :data:`BESIDE_SHARE` during the run."""
+        return self.other_share is None or self.other_share <= BESIDE_SHARE
 
 
-def read_throughput(path: str | Path) -> Throughput:
-    """Read and check a throughput file.
+@dataclasses.dataclass(frozen=True)
+class Throughput:
+    """The runs of a throughput file; a cell's seconds per step are the median over them.
 
-    Raises:
-        ValueError: one line, when the file is missing, not JSON, of another format, or
-            holds a time that is not a finite number > 0.
+    Two quiet runs on the same kind of 2-core machine, sessions apart, measured the same
+    cell up to 39% apart, the torch baseline more than JAX: one run is no measurement of a
+    method's speed. docs/protocol.md §5 (v1.1) therefore takes the median over every quiet
+    run (:attr:`ThroughputRun.quiet`); runs beside other work are kept in the file and left
+    out here.
+
+    Attributes:
+        path: the JSON file.
+        runs: the quiet runs, in the file's order.
+        left_out: how many runs were left out as beside other work.
     """
-    path = Path(path)
-    try:
-        record = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise ValueError(
-            f"--throughput {path} cannot be read ({type(e).__name__}); allowed: the JSON "
-            "written by bench/throughput.py --out"
-        ) from None
-    if not isinstance(record, dict) or record.get("format") != THROUGHPUT_FORMAT:
-        found = record.get("format") if isinstance(record, dict) else type(record).__name__
-        raise ValueError(
-            f"--throughput {path} has format {found!r}; allowed: {THROUGHPUT_FORMAT!r} "
-            "(bench/throughput.py --out)"
+
+    path: Path
+    runs: tuple[ThroughputRun, ...]
+    left_out: int = 0
+
+    @property
+    def cpu(self) -> dict[str, Any]:
+        """The CPU of the last run (the report flags trials made on another)."""
+        return self.runs[-1].cpu
+
+    @property
+    def cpus(self) -> tuple[str, ...]:
+        """The runs' CPUs as :func:`cpu_text`, each once, in order."""
+        return tuple(dict.fromkeys(cpu_text(r.cpu) for r in self.runs))
+
+    @property
+    def seconds_per_1000(self) -> dict[str, dict[str, float]]:
+        """``{env_id: {method: median s per 1,000 steps over the runs that measured it}}``."""
+        out: dict[str, dict[str, float]] = {}
+        for run in self.runs:
+            for env, by_method in run.seconds_per_1000.items():
+                for method in by_method:
+                    out.setdefault(env, {})[method] = 1000.0 * self.per_step(env, method)
+        return out
+
+    @property
+    def machine(self) -> str:
+        """One line: the runs, their CPU, and other processes' share in each."""
+        shares = ", ".join(
+            "not recorded" if r.other_share is None else f"{r.other_share:.0%}" for r in self.runs
         )
-    table = record.get("seconds_per_1000_steps")
-    if not isinstance(table, dict):
-        raise ValueError(f"--throughput {path} has no 'seconds_per_1000_steps' object")
+        left = f"; {self.left_out} run(s) beside other work left out" if self.left_out else ""
+        return (
+            f"{len(self.runs)} run(s), c the median over them, on {' / '.join(self.cpus)}; "
+            f"other processes' share of the CPU in each: {shares}{left}; the last: "
+            f"{self.runs[-1].machine}"
+        )
+
+    def per_run(self, env_id: str, method: str) -> list[float | None]:
+        """Seconds per step of ``method`` on ``env_id`` in each run (``None``: not measured)."""
+        out: list[float | None] = []
+        for run in self.runs:
+            value = run.seconds_per_1000.get(env_id, {}).get(method)
+            out.append(None if value is None else value / 1000.0)
+        return out
+
+    def per_step(self, env_id: str, method: str) -> float | None:
+        """Median seconds per step over the runs, ``None`` where no run measured it."""
+        values = [v for v in self.per_run(env_id, method) if v is not None]
+        return float(np.median(values)) if values else None
+
+
+def _throughput_error(path: Path, what: str) -> ValueError:
+    return ValueError(
+        f"--throughput {path} {what}; allowed: the JSON bench/throughput.py --out writes "
+        f"({THROUGHPUT_FORMAT!r}, a list of runs)"
+    )
+
+
+def _throughput_run(path: Path, i: int, record: Any) -> ThroughputRun:
+    if not isinstance(record, dict) or not isinstance(record.get("seconds_per_1000_steps"), dict):
+        raise _throughput_error(path, f"run {i} has no 'seconds_per_1000_steps' object")
     clean: dict[str, dict[str, float]] = {}
-    for env, by_method in table.items():
+    for env, by_method in record["seconds_per_1000_steps"].items():
         for method, value in (by_method or {}).items():
             ok = isinstance(value, int | float) and math.isfinite(value) and value > 0
             if not ok:
                 raise ValueError(
-                    f"--throughput {path}: {env} / {method} is {value!r}; allowed: seconds "
-                    "per 1000 steps, a finite number > 0"
+                    f"--throughput {path}: run {i}, {env} / {method} is {value!r}; allowed: "
+                    "seconds per 1000 steps, a finite number > 0"
                 )
             clean.setdefault(env, {})[method] = float(value)
-    return Throughput(path, str(record.get("machine", "?")), dict(record.get("cpu") or {}), clean)
+    share = record.get("other_cpu_share")
+    if share is not None and not (isinstance(share, int | float) and 0 <= share <= 1):
+        raise _throughput_error(path, f"run {i} has other_cpu_share {share!r}, not in [0, 1]")
+    return ThroughputRun(
+        str(record.get("machine", "?")), dict(record.get("cpu") or {}), share, clean
+    )
+
+
+def read_throughput_runs(path: str | Path) -> list[dict[str, Any]]:
+    """The run records of a throughput file, unchecked (``[]`` where there is no file).
+
+    Raises:
+        ValueError: one line, when the file is not JSON or of another format.
+    """
+    path = Path(path)
+    if not path.exists():
+        return []
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise _throughput_error(path, f"cannot be read ({type(e).__name__})") from None
+    if not isinstance(record, dict) or record.get("format") != THROUGHPUT_FORMAT:
+        found = record.get("format") if isinstance(record, dict) else type(record).__name__
+        raise _throughput_error(path, f"has format {found!r}")
+    runs = record.get("runs")
+    if not isinstance(runs, list) or not runs:
+        raise _throughput_error(path, "has no runs")
+    return runs
+
+
+def read_throughput(path: str | Path) -> Throughput:
+    """Read and check a throughput file; its quiet runs (:class:`Throughput`).
+
+    Raises:
+        ValueError: one line, when the file is missing, not JSON, of another format, without
+            runs or without a quiet one, or holds a time that is not a finite number > 0.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise _throughput_error(path, "is not a file")
+    runs = [_throughput_run(path, i, r) for i, r in enumerate(read_throughput_runs(path), 1)]
+    quiet = tuple(r for r in runs if r.quiet)
+    if not quiet:
+        raise _throughput_error(
+            path, f"has no quiet run (other processes above {BESIDE_SHARE:.0%} in every one)"
+        )
+    return Throughput(path, quiet, len(runs) - len(quiet))
 
 
 #: ``{label: (tasks, seeds)}`` a sweep file plans (:func:`read_plan`).

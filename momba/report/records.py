@@ -368,6 +368,8 @@ def _throughput_records(b: Benchmark) -> list[dict[str, Any]]:
                 "step": r.step,
                 "read_step": r.read_step,
                 "capped": r.capped,
+                "run_read_steps": " ".join(map(str, r.run_reads)),
+                "robust": r.robust,
                 "hv_mean": r.hv_mean,
                 "hv_per_seed": " ".join(repr(float(v)) for v in r.hv),
                 "ratio": r.ratio,

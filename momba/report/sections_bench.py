@@ -253,7 +253,8 @@ def _equal_throughput_markdown(
         f"**At equal training time** (§5), from `{fmt.shown(tp.path, root)}` ({tp.machine}): "
         f"with c the seconds per step of each method on the task, T = N · c of `{b.pace}`; "
         "each method reaches step T / c, and its HV is its evaluation at the last evaluated "
-        "step at or before that step (◦: capped at its last evaluation). Each method is read "
+        "step at or before that step (◦: capped at its last evaluation; ‡: the throughput "
+        "runs, each with its own c, read different steps, listed below). Each method is read "
         "from its curve (in brackets where that is another variant's runs) on the seeds all "
         "methods of the task have. Beside it the same reading with c from the sweep's own "
         "`train_s` (train_s at the last evaluation over its step, mean over those seeds): a "
@@ -264,10 +265,14 @@ def _equal_throughput_markdown(
     ]
     if not rows:
         return md + ["*No task has throughput for the pace-setter and the reference.*", ""]
-    table, flags = [], {}
+    table, flags, unsure = [], {}, []
     for r in rows:
         source = "" if r["source"] == r["label"] else f" ({r['source']})"
         capped = " ◦" if r["capped"] else ""
+        if not r["robust"]:
+            capped += " ‡"
+            reads = ", ".join(f"{int(x):,}" for x in r["run_read_steps"].split())
+            unsure.append(f"{r['env_id']} N = {r['n_steps']:,} `{r['label']}`: {reads}")
         s_capped = " ◦" if r["sweep_capped"] is True else ""
         flag = " ⚠" if r["sweep_flag"] else ""
         if r["sweep_flag"]:
@@ -309,6 +314,8 @@ def _equal_throughput_markdown(
         ),
         "",
     ]
+    if unsure:
+        md += ["‡ Steps read with each throughput run's c: " + "; ".join(unsure) + ".", ""]
     if flags:
         md += ["⚠ " + "; ".join(f"{env}: {why}" for env, why in flags.items()) + ".", ""]
     return md

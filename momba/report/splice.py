@@ -12,10 +12,10 @@ they are given: ``momba.report.cli``'s ``_splice_command``.)
 
 :func:`splice` replaces what lies between them; :func:`marked` reads it back (the test of
 the committed results compares the two). The section is :func:`report_section`: the
-benchmark tables and the per-step tables (for a root with an ablation of its reference: the
-ablation tables and the paper's findings instead), or with ``--x train_s`` the HV at equal
-training time, without its heading; its intervals come from the seeded bootstrap, so it is
-exactly reproducible from the run folders.
+benchmark tables and the per-step tables (for a root with an ablation of its reference and
+no ``--compare``: the ablation tables and the paper's findings instead), or with ``--x
+train_s`` the HV at equal training time, without its heading; its intervals come from the
+seeded bootstrap, so it is exactly reproducible from the run folders.
 """
 
 from __future__ import annotations
@@ -109,7 +109,8 @@ def report_section(
 
     ``x="step"``: :func:`momba.report.page.benchmark_markdown` (docs/protocol.md §4–§6) then
     :func:`momba.report.page.per_step_markdown` (the scores at each evaluation step), or for a
-    root with an ablation of its reference its studies (:func:`_ablation_parts`);
+    root with an ablation of its reference and no ``compare`` its studies
+    (:func:`_ablation_parts`);
     ``x="train_s"``: :func:`momba.report.page.equal_time_markdown` (HV at equal training
     time). Each without its ``##`` heading (the document has its own), trailing blank lines
     dropped, then :func:`provenance_lines`. The intervals come from the seeded bootstrap
@@ -143,7 +144,9 @@ def report_section(
     )
     if digest:
         return "\n".join(digest_markdown(analysis)).strip("\n").splitlines()
-    if x == "step" and analysis.ablation is not None:  # an ablation's root: its studies
+    # an ablation's root keeps its studies; --compare names the methods of a benchmark
+    # (results/xqc: momba-xqc-cpu differs from momba-cpu in agent fields only, as a cell would)
+    if x == "step" and analysis.ablation is not None and not bench.get("compare"):
         parts = _ablation_parts(analysis)
     elif x == "step":
         parts = [

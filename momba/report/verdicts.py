@@ -11,7 +11,7 @@ import numpy as np
 
 from momba.report import stats
 from momba.report.collect import Collection, Group
-from momba.report.protocol import EQUAL_TIME_STEPS, MAX_TASKS_AGAINST, POI_THRESHOLD, cpu_text
+from momba.report.protocol import EQUAL_TIME_STEPS, MAX_TASKS_AGAINST, POI_THRESHOLD
 
 if TYPE_CHECKING:
     from momba.report.benchmark import Benchmark
@@ -37,6 +37,9 @@ class EqualStep:
         sweep: the same reading with seconds per step from the sweep's ``train_s``:
             ``{"s_per_1000", "step", "read_step", "capped", "hv_mean", "ratio"}`` (NaN where
             the runs lack ``train_s``).
+        run_reads: the step read with each throughput run's own c (pace-setter's and this
+            method's), one per run that measured both: where they differ, the reading
+            depends on which run timed the methods.
     """
 
     env_id: str
@@ -52,6 +55,12 @@ class EqualStep:
     hv: np.ndarray
     ratio: float
     sweep: dict[str, float]
+    run_reads: tuple[int, ...] = ()
+
+    @property
+    def robust(self) -> bool:
+        """Whether every throughput run gives the same evaluated step to read."""
+        return len(set(self.run_reads)) <= 1
 
     @property
     def hv_mean(self) -> float:
@@ -138,6 +147,13 @@ def equal_time(bench: Benchmark, collection: Collection) -> None:
                 assert c is not None
                 step = t_s / c
                 read, capped, hv = _read(group, seeds, step)
+                run_reads = tuple(
+                    _read(group, seeds, n_steps * cp / cm)[0]
+                    for cp, cm in zip(
+                        tp.per_run(env, bench.pace), tp.per_run(env, label), strict=True
+                    )
+                    if cp is not None and cm is not None
+                )
                 sweep = {"s_per_1000": 1000 * sweep_c[label]}
                 if math.isfinite(sweep_c[label]) and math.isfinite(pace_sweep):
                     s_step = n_steps * pace_sweep / sweep_c[label]
@@ -163,6 +179,7 @@ def equal_time(bench: Benchmark, collection: Collection) -> None:
                         hv,
                         math.nan,
                         sweep,
+                        run_reads,
                     )
                 )
             ref = next(r for r in here if r.label == bench.reference)
@@ -192,8 +209,8 @@ def sweep_flag(bench: Benchmark, env: str) -> str:
     tp = bench.throughput
     if len(cpus) > 1:
         flags.append("trials on several CPUs: " + "; ".join(cpus))
-    elif tp is not None and cpus and cpus[0] != cpu_text(tp.cpu):
-        flags.append(f"trials on {cpus[0]}, throughput on {cpu_text(tp.cpu)}")
+    elif tp is not None and cpus and cpus[0] not in tp.cpus:
+        flags.append(f"trials on {cpus[0]}, throughput on {' / '.join(tp.cpus)}")
     load = bench.loads.get(env)
     if load is not None and load.beside:
         top = max(share for _, share in load.beside)

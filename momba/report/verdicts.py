@@ -106,6 +106,16 @@ def _read(group: Group, seeds: Sequence[int], step: float) -> tuple[int, bool, n
     return read, bool(step > group.final_step), hv
 
 
+def _sweep_reading(group: Group, seeds: Sequence[int], t_s: float, c: float) -> dict[str, float]:
+    """:attr:`EqualStep.sweep`: the reading at ``t_s`` with the sweep's own ``c`` (s per step)."""
+    sweep = {"s_per_1000": 1000 * c}
+    if math.isfinite(c) and math.isfinite(t_s):
+        step = t_s / c
+        read, capped, hv = _read(group, seeds, step)
+        sweep |= {"step": step, "read_step": read, "capped": capped, "hv_mean": float(hv.mean())}
+    return sweep
+
+
 def equal_time(bench: Benchmark, collection: Collection) -> None:
     """Fill :attr:`Benchmark.equal_time` and ``equal_counted`` from its throughput file."""
     tp = bench.throughput
@@ -147,23 +157,13 @@ def equal_time(bench: Benchmark, collection: Collection) -> None:
                 assert c is not None
                 step = t_s / c
                 read, capped, hv = _read(group, seeds, step)
+                per_run = zip(tp.per_run(env, bench.pace), tp.per_run(env, label), strict=True)
                 run_reads = tuple(
                     _read(group, seeds, n_steps * cp / cm)[0]
-                    for cp, cm in zip(
-                        tp.per_run(env, bench.pace), tp.per_run(env, label), strict=True
-                    )
+                    for cp, cm in per_run
                     if cp is not None and cm is not None
                 )
-                sweep = {"s_per_1000": 1000 * sweep_c[label]}
-                if math.isfinite(sweep_c[label]) and math.isfinite(pace_sweep):
-                    s_step = n_steps * pace_sweep / sweep_c[label]
-                    s_read, s_capped, s_hv = _read(group, seeds, s_step)
-                    sweep |= {
-                        "step": s_step,
-                        "read_step": s_read,
-                        "capped": s_capped,
-                        "hv_mean": float(s_hv.mean()),
-                    }
+                sweep = _sweep_reading(group, seeds, n_steps * pace_sweep, sweep_c[label])
                 here.append(
                     EqualStep(
                         env,

@@ -42,6 +42,7 @@ import numpy as np
 from momba.experiments.cpu_load import machine_busy_seconds
 from momba.provenance import cpu_info, describe_machine, library_versions
 from momba.report.protocol import THROUGHPUT_FORMAT, read_throughput_runs
+from momba.training.files import atomic_write
 
 #: The benchmark's seven tasks (sweeps/benchmark.yaml).
 TASKS = (
@@ -272,9 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         runs = [*earlier, record]
         text = json.dumps({"format": THROUGHPUT_FORMAT, "runs": runs}, indent=1) + "\n"
-        tmp = args.out.with_name(args.out.name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(args.out)  # a crash mid-write leaves the earlier runs whole
+        atomic_write(args.out, text.encode())  # a crash mid-write leaves the earlier runs whole
         print(f"wrote {args.out} (run {len(runs)} of the file)")
     return 0
 

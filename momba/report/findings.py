@@ -20,10 +20,11 @@ the verdict says how many planned trials stand behind it and what it reads so fa
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Sequence
 
 from momba.report.ablations import NORM_FIELDS, Ablation, AblationCell
 from momba.report.collect import Collection
+from momba.report.protocol import Plan
 from momba.report.stats import Estimate
 from momba.report.studies import NormAblation
 
@@ -187,9 +188,7 @@ def _vector_like_scalar(ab: Ablation | None) -> Finding:
     return Finding(paper, shows, DIFFERS if apart else CONSISTENT)
 
 
-def progress(
-    collection: Collection, ab: Ablation | None, plan: Mapping[str, tuple[Sequence[str], ...]]
-) -> tuple[int, int]:
+def progress(collection: Collection, ab: Ablation | None, plan: Plan) -> tuple[int, int]:
     """``(trials in, trials planned)`` of the ablation's cells by a sweep file's plan.
 
     ``plan`` is :func:`momba.report.protocol.read_plan`'s ``{label: (tasks, seeds)}``; a
@@ -228,18 +227,18 @@ def findings(
     seeds = [c.num_seeds for c in (ab.cells if ab is not None else [])]
     seeds += [score.num_seeds for _, score in (norm.cells.values() if norm is not None else [])]
     if seeds and min(seeds) < 2:
-        out = [
-            f if f.verdict == UNMEASURED else dataclasses.replace(f, verdict=UNDECIDABLE)
-            for f in out
-        ]
+        out = _measured(out, lambda _: UNDECIDABLE)
     if trials is not None and trials[0] < trials[1]:
-        out = [
-            f
-            if f.verdict == UNMEASURED
-            else dataclasses.replace(f, verdict=pending(*trials, f.verdict))
-            for f in out
-        ]
+        out = _measured(out, lambda verdict: pending(*trials, verdict))
     return out
+
+
+def _measured(out: list[Finding], verdict: Callable[[str], str]) -> list[Finding]:
+    """``out`` with each measured finding's verdict replaced by ``verdict(its verdict)``."""
+    return [
+        f if f.verdict == UNMEASURED else dataclasses.replace(f, verdict=verdict(f.verdict))
+        for f in out
+    ]
 
 
 def scale_sentence(tasks: Sequence[str], seeds: int, steps: int) -> str:

@@ -137,24 +137,14 @@ class Throughput:
     left_out: int = 0
 
     @property
-    def cpu(self) -> dict[str, Any]:
-        """The CPU of the last run (the report flags trials made on another)."""
-        return self.runs[-1].cpu
-
-    @property
     def cpus(self) -> tuple[str, ...]:
-        """The runs' CPUs as :func:`cpu_text`, each once, in order."""
+        """The runs' CPUs as :func:`cpu_text`, each once, in order (flags trials elsewhere)."""
         return tuple(dict.fromkeys(cpu_text(r.cpu) for r in self.runs))
 
     @property
-    def seconds_per_1000(self) -> dict[str, dict[str, float]]:
-        """``{env_id: {method: median s per 1,000 steps over the runs that measured it}}``."""
-        out: dict[str, dict[str, float]] = {}
-        for run in self.runs:
-            for env, by_method in run.seconds_per_1000.items():
-                for method in by_method:
-                    out.setdefault(env, {})[method] = 1000.0 * self.per_step(env, method)
-        return out
+    def tasks(self) -> set[str]:
+        """The tasks some run measured."""
+        return {env for r in self.runs for env in r.seconds_per_1000}
 
     @property
     def machine(self) -> str:

@@ -127,7 +127,7 @@ def equal_time(bench: Benchmark, collection: Collection) -> None:
     for env in bench.all_tasks:
         c_pace = tp.per_step(env, bench.pace)
         if c_pace is None:
-            if env in tp.seconds_per_1000:
+            if env in tp.tasks:
                 bench.notes.append(
                     f"{env}: the throughput file has no {bench.pace!r} (the pace-setter); "
                     "no equal-time row"

@@ -678,6 +678,27 @@ def test_benchmark_tables_by_hand(bench_root):
     assert "below on 0" in verdicts[(2, "momba-cpu")].reason
 
 
+def test_claim_2_counts_a_task_whose_third_method_lacks_a_seed(bench_root, tmp_path):
+    """ENV_A without momba-fast's seed 2: the capql-mb / momba-cpu pair still reads seeds 0-2."""
+    import shutil
+
+    root = tmp_path / "root"
+    shutil.copytree(bench_root, root)
+    shutil.rmtree(root / "momba-fast" / ENV_A.replace("/", "-") / "seed_2")
+    analysis = analyse(collect(root), reference="capql-mb", reps=REPS)
+    b = analysis.benchmark
+    assert b.equal_counted == (ENV_A,)  # as with every seed of momba-fast in
+    rows = {(r.n_steps, r.label): r for r in b.equal_time}
+    assert {lab for _, lab in rows} == {"capql-mb", "momba-cpu"}
+    cpu20 = rows[(20000, "momba-cpu")]
+    assert cpu20.seeds == (0, 1, 2) and cpu20.ratio == pytest.approx(1.2)  # as by hand above
+    assert f"{ENV_A}: 'momba-fast' lacks seed(s) 2 of the seeds 'capql-mb' and 'momba-cpu'" in (
+        " ".join(analysis.notes)
+    )
+    claim2 = next(c for c in b.claims if c.number == 2)
+    assert "at least capql-mb's on 1, below on 0" in claim2.reason
+
+
 def test_claims_decision_rules():
     from momba.report.benchmark import Benchmark, Improvement, claims
     from momba.report.stats import Estimate

@@ -361,6 +361,8 @@ def test_findings_wait_for_every_trial_the_plan_holds(tmp_path, configs, equal_s
     assert got == [f"not yet decidable (24 of 72 planned trials; so far: {v})" for v in so_far]
     text = "\n".join(report_section(part_root, "momba-cpu", reps=REPS, plan=plan))
     assert "**not yet decidable (24 of 72 planned trials; so far: differs)**" in text
+    # the base's unplanned seed 3 is a third seed of one cell: the spread is said
+    assert f"This root: 1 task(s) ({WALKER}), 2–3 seeds per cell, 1,000 steps;" in text
     # without a plan the same root decides, as before
     assert [f.verdict for f in findings(part.ablation, part.norm_ablation)] == so_far
 
@@ -385,3 +387,13 @@ def test_findings_need_intervals_apart_and_say_what_did_not_run(tmp_path, config
     # the 2 x 2 ran whole, on one seed: its points are no intervals, so nothing is decided
     assert got[2].verdict == "not decidable (one seed: no interval)"
     assert got[2].shows.startswith("Simba + CE 1.00 [1.00, 1.00]")
+
+
+def test_the_scale_sentence_says_a_spread_of_seeds_as_one():
+    from momba.report.findings import scale_sentence
+
+    assert scale_sentence([ANT], [2, 2], 20_000).startswith(
+        f"This root: 1 task(s) ({ANT}), 2 seed(s), 20,000 steps;"
+    )
+    # a partly run sweep: the base has two seeds, the cells one
+    assert ", 1–2 seeds per cell, 20,000 steps;" in scale_sentence([ANT, WALKER], [2, 1, 1], 20_000)

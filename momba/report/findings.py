@@ -241,10 +241,15 @@ def _measured(out: list[Finding], verdict: Callable[[str], str]) -> list[Finding
     ]
 
 
-def scale_sentence(tasks: Sequence[str], seeds: int, steps: int) -> str:
-    """What a root's scale can and cannot support, against the paper's 7 tasks × 10 seeds × 1M."""
+def scale_sentence(tasks: Sequence[str], seeds: Sequence[int], steps: int) -> str:
+    """What a root's scale can and cannot support, against the paper's 7 tasks × 10 seeds × 1M.
+
+    ``seeds``: each cell's number of seeds; a spread is said as one (a partly run sweep).
+    """
+    lo, hi = min(seeds, default=0), max(seeds, default=0)
+    said = f"{hi} seed(s)" if lo == hi else f"{lo}–{hi} seeds per cell"
     return (
-        f"This root: {len(tasks)} task(s) ({', '.join(tasks)}), {seeds} seed(s), {steps:,} "
+        f"This root: {len(tasks)} task(s) ({', '.join(tasks)}), {said}, {steps:,} "
         "steps; the paper: 7 tasks, 10 seeds, 1,000,000 steps. Over so few seeds a bootstrap "
         "interval spans little more than the seeds' own values: it can be narrow by chance, "
         "so a gap between two cells is weak evidence that they differ and an overlap no "

@@ -219,7 +219,7 @@ def findings_markdown(analysis: Analysis, tables: dict[str, list[dict[str, Any]]
         f"IQM [95% CI], 1 = `{ab.base}`; Shapley values in the same units). Two cells differ "
         "only when their intervals do not overlap: an ordering *agrees* or *differs* then, "
         "and *cannot be told apart* otherwise; a likeness is *consistent* while the intervals "
-        "overlap. " + scale_sentence(tasks, max(c.num_seeds for c in cells), steps),
+        "overlap. " + scale_sentence(tasks, [c.num_seeds for c in cells], steps),
         "",
         fmt.md_table(
             ["the paper", "this root", "verdict"],

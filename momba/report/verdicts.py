@@ -143,10 +143,22 @@ def equal_time(bench: Benchmark, collection: Collection) -> None:
         if bench.reference not in sources or len(sources) < 2:
             continue
         need = max(need, len(sources[bench.reference].runs))
-        seeds = tuple(sorted(set.intersection(*(set(g.seeds) for g in sources.values()))))
+        # The seeds are those of the claim's pair (the reference and the pace-setter): a third
+        # method that lacks one of them waits, rather than holding the pair's rows back.
+        pair = [bench.reference, bench.pace] if bench.pace in sources else list(sources)
+        seeds = tuple(sorted(set.intersection(*(set(sources[lab].seeds) for lab in pair))))
         if not seeds:
             bench.notes.append(f"{env}: the equal-time curves share no seed; no equal-time row")
             continue
+        for label in [lab for lab in sources if lab not in pair]:
+            lacking = sorted(set(seeds) - set(sources[label].seeds))
+            if lacking:
+                del sources[label]
+                bench.notes.append(
+                    f"{env}: {label!r} lacks seed(s) {', '.join(map(str, lacking))} of the "
+                    f"seeds {bench.reference!r} and {bench.pace!r} share; no equal-time row "
+                    "of it until they are in"
+                )
         sweep_c = {label: _sweep_s_per_step(g, seeds) for label, g in sources.items()}
         pace_sweep = sweep_c.get(bench.pace, math.nan)
         for n_steps in EQUAL_TIME_STEPS:

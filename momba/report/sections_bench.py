@@ -267,36 +267,9 @@ def _equal_throughput_markdown(
     ]
     if not rows:
         return md + ["*No task has throughput for the pace-setter and the reference.*", ""]
-    table, flags, unsure = [], {}, []
-    for r in rows:
-        source = "" if r["source"] == r["label"] else f" ({r['source']})"
-        capped = " ◦" if r["capped"] else ""
-        if not r["robust"]:
-            capped += " ‡"
-            reads = ", ".join(f"{int(x):,}" for x in r["run_read_steps"].split())
-            unsure.append(f"{r['env_id']} N = {r['n_steps']:,} `{r['label']}`: {reads}")
-        s_capped = " ◦" if r["sweep_capped"] is True else ""
-        flag = " ⚠" if r["sweep_flag"] else ""
-        if r["sweep_flag"]:
-            flags[r["env_id"]] = r["sweep_flag"]
-        s_step = r["sweep_step"]
-        table.append(
-            [
-                r["env_id"],
-                f"{r['n_steps']:,}",
-                f"`{r['label']}`{source}",
-                str(r["num_seeds"]),
-                fmt.num(r["s_per_1000"]),
-                f"{r['step']:,.0f} → {r['read_step']:,}{capped}",
-                fmt.num(r["hv_mean"]),
-                fmt.prob(r["ratio"]),
-                fmt.num(r["sweep_s_per_1000"]),
-                "–"
-                if not math.isfinite(s_step)
-                else f"{s_step:,.0f} → {r['sweep_read_step']:,}{s_capped}",
-                fmt.prob(r["sweep_ratio"]) + flag,
-            ]
-        )
+    flags: dict[str, str] = {}
+    unsure: list[str] = []
+    table = [_equal_throughput_row(r, flags, unsure) for r in rows]
     md += [
         fmt.md_table(
             [
@@ -321,6 +294,34 @@ def _equal_throughput_markdown(
     if flags:
         md += ["⚠ " + "; ".join(f"{env}: {why}" for env, why in flags.items()) + ".", ""]
     return md
+
+
+def _equal_throughput_row(r: dict[str, Any], flags: dict[str, str], unsure: list[str]) -> list[str]:
+    """One equal-time table row; its ⚠ reason goes to ``flags`` and its ‡ steps to ``unsure``."""
+    source = "" if r["source"] == r["label"] else f" ({r['source']})"
+    capped = " ◦" if r["capped"] else ""
+    if not r["robust"]:
+        capped += " ‡"
+        reads = ", ".join(f"{int(x):,}" for x in r["run_read_steps"].split())
+        unsure.append(f"{r['env_id']} N = {r['n_steps']:,} `{r['label']}`: {reads}")
+    s_capped = " ◦" if r["sweep_capped"] is True else ""
+    flag = " ⚠" if r["sweep_flag"] else ""
+    if r["sweep_flag"]:
+        flags[r["env_id"]] = r["sweep_flag"]
+    s_step = r["sweep_step"]
+    return [
+        r["env_id"],
+        f"{r['n_steps']:,}",
+        f"`{r['label']}`{source}",
+        str(r["num_seeds"]),
+        fmt.num(r["s_per_1000"]),
+        f"{r['step']:,.0f} → {r['read_step']:,}{capped}",
+        fmt.num(r["hv_mean"]),
+        fmt.prob(r["ratio"]),
+        fmt.num(r["sweep_s_per_1000"]),
+        "–" if not math.isfinite(s_step) else f"{s_step:,.0f} → {r['sweep_read_step']:,}{s_capped}",
+        fmt.prob(r["sweep_ratio"]) + flag,
+    ]
 
 
 def digest_markdown(analysis: Analysis) -> list[str]:

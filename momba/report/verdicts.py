@@ -116,6 +116,73 @@ def _sweep_reading(group: Group, seeds: Sequence[int], t_s: float, c: float) -> 
     return sweep
 
 
+def _pair_seeds(bench: Benchmark, env: str, sources: dict[str, Group]) -> tuple[int, ...]:
+    """The seeds of the claim's pair (the reference and the pace-setter) on ``env``.
+
+    A third method that lacks one of them is dropped from ``sources`` (with a note) and waits,
+    rather than holding the pair's rows back. ``()`` (with a note) when the pair shares none.
+    """
+    pair = [bench.reference, bench.pace] if bench.pace in sources else list(sources)
+    seeds = tuple(sorted(set.intersection(*(set(sources[lab].seeds) for lab in pair))))
+    if not seeds:
+        bench.notes.append(f"{env}: the equal-time curves share no seed; no equal-time row")
+        return ()
+    for label in [lab for lab in sources if lab not in pair]:
+        lacking = sorted(set(seeds) - set(sources[label].seeds))
+        if lacking:
+            del sources[label]
+            bench.notes.append(
+                f"{env}: {label!r} lacks seed(s) {', '.join(map(str, lacking))} of the "
+                f"seeds {bench.reference!r} and {bench.pace!r} share; no equal-time row "
+                "of it until they are in"
+            )
+    return seeds
+
+
+def _equal_step(
+    bench: Benchmark,
+    env: str,
+    label: str,
+    group: Group,
+    seeds: tuple[int, ...],
+    n_steps: int,
+    c_pace: float,
+    pace_sweep: float,
+    sweep_c: dict[str, float],
+) -> EqualStep:
+    """``label``'s reading at T = ``n_steps`` · ``c_pace`` seconds (ratio filled in later)."""
+    tp = bench.throughput
+    assert tp is not None
+    c = tp.per_step(env, label)
+    assert c is not None
+    t_s = n_steps * c_pace
+    step = t_s / c
+    read, capped, hv = _read(group, seeds, step)
+    per_run = zip(tp.per_run(env, bench.pace), tp.per_run(env, label), strict=True)
+    run_reads = tuple(
+        _read(group, seeds, n_steps * cp / cm)[0]
+        for cp, cm in per_run
+        if cp is not None and cm is not None
+    )
+    sweep = _sweep_reading(group, seeds, n_steps * pace_sweep, sweep_c[label])
+    return EqualStep(
+        env,
+        label,
+        group.label,
+        n_steps,
+        seeds,
+        1000 * c,
+        t_s,
+        step,
+        read,
+        capped,
+        hv,
+        math.nan,
+        sweep,
+        run_reads,
+    )
+
+
 def equal_time(bench: Benchmark, collection: Collection) -> None:
     """Fill :attr:`Benchmark.equal_time` and ``equal_counted`` from its throughput file."""
     tp = bench.throughput
@@ -143,57 +210,16 @@ def equal_time(bench: Benchmark, collection: Collection) -> None:
         if bench.reference not in sources or len(sources) < 2:
             continue
         need = max(need, len(sources[bench.reference].runs))
-        # The seeds are those of the claim's pair (the reference and the pace-setter): a third
-        # method that lacks one of them waits, rather than holding the pair's rows back.
-        pair = [bench.reference, bench.pace] if bench.pace in sources else list(sources)
-        seeds = tuple(sorted(set.intersection(*(set(sources[lab].seeds) for lab in pair))))
+        seeds = _pair_seeds(bench, env, sources)
         if not seeds:
-            bench.notes.append(f"{env}: the equal-time curves share no seed; no equal-time row")
             continue
-        for label in [lab for lab in sources if lab not in pair]:
-            lacking = sorted(set(seeds) - set(sources[label].seeds))
-            if lacking:
-                del sources[label]
-                bench.notes.append(
-                    f"{env}: {label!r} lacks seed(s) {', '.join(map(str, lacking))} of the "
-                    f"seeds {bench.reference!r} and {bench.pace!r} share; no equal-time row "
-                    "of it until they are in"
-                )
         sweep_c = {label: _sweep_s_per_step(g, seeds) for label, g in sources.items()}
         pace_sweep = sweep_c.get(bench.pace, math.nan)
         for n_steps in EQUAL_TIME_STEPS:
-            t_s = n_steps * c_pace
-            here = []
-            for label, group in sources.items():
-                c = tp.per_step(env, label)
-                assert c is not None
-                step = t_s / c
-                read, capped, hv = _read(group, seeds, step)
-                per_run = zip(tp.per_run(env, bench.pace), tp.per_run(env, label), strict=True)
-                run_reads = tuple(
-                    _read(group, seeds, n_steps * cp / cm)[0]
-                    for cp, cm in per_run
-                    if cp is not None and cm is not None
-                )
-                sweep = _sweep_reading(group, seeds, n_steps * pace_sweep, sweep_c[label])
-                here.append(
-                    EqualStep(
-                        env,
-                        label,
-                        group.label,
-                        n_steps,
-                        seeds,
-                        1000 * c,
-                        t_s,
-                        step,
-                        read,
-                        capped,
-                        hv,
-                        math.nan,
-                        sweep,
-                        run_reads,
-                    )
-                )
+            here = [
+                _equal_step(bench, env, label, group, seeds, n_steps, c_pace, pace_sweep, sweep_c)
+                for label, group in sources.items()
+            ]
             ref = next(r for r in here if r.label == bench.reference)
             for r in here:
                 ratio = r.hv_mean / ref.hv_mean if ref.hv_mean > 0 else math.nan

@@ -148,9 +148,13 @@ def _equal_step(
     n_steps: int,
     c_pace: float,
     pace_sweep: float,
-    sweep_c: dict[str, float],
+    c_sweep: float,
 ) -> EqualStep:
-    """``label``'s reading at T = ``n_steps`` · ``c_pace`` seconds (ratio filled in later)."""
+    """``label``'s reading at T = ``n_steps`` · ``c_pace`` seconds (ratio filled in later).
+
+    ``pace_sweep`` and ``c_sweep``: the pace-setter's and ``label``'s s per step by the sweep's
+    own ``train_s``, for the cross-check reading.
+    """
     tp = bench.throughput
     assert tp is not None
     c = tp.per_step(env, label)
@@ -164,7 +168,7 @@ def _equal_step(
         for cp, cm in per_run
         if cp is not None and cm is not None
     )
-    sweep = _sweep_reading(group, seeds, n_steps * pace_sweep, sweep_c[label])
+    sweep = _sweep_reading(group, seeds, n_steps * pace_sweep, c_sweep)
     return EqualStep(
         env,
         label,
@@ -217,7 +221,9 @@ def equal_time(bench: Benchmark, collection: Collection) -> None:
         pace_sweep = sweep_c.get(bench.pace, math.nan)
         for n_steps in EQUAL_TIME_STEPS:
             here = [
-                _equal_step(bench, env, label, group, seeds, n_steps, c_pace, pace_sweep, sweep_c)
+                _equal_step(
+                    bench, env, label, group, seeds, n_steps, c_pace, pace_sweep, sweep_c[label]
+                )
                 for label, group in sources.items()
             ]
             ref = next(r for r in here if r.label == bench.reference)

@@ -832,3 +832,24 @@ def test_chunked_trial_is_resumed_per_seed_after_its_worker_dies(ray_session, tm
     assert_nothing_lost(result.sweep.trials)
     for o in result.outcomes:
         assert_same_run(root / o.trial.id, tmp_path / "reference" / o.trial.id)
+
+
+def test_ablations_utd_sweep_cells_share_the_base_and_change_only_utd():
+    """UTD 1/2/4 on momba-cpu: the base is the benchmark's trial, each cell changes agent.utd."""
+    cpu = load_sweep(REPO / "sweeps/ablations_utd.yaml", scale="cpu")
+    assert cpu.labels == ["momba-cpu", "momba-cpu-utd-2", "momba-cpu-utd-4"]
+    assert cpu.envs == ["momba/Walker2d-v4", "momba/Ant-v4"] and cpu.seeds == [0, 1, 2]
+    assert len(cpu.trials) == 18 and cpu.root == Path("runs/ablations_utd-cpu")
+    assert {(t.config.steps, t.config.eval_every, t.config.eval_prefs) for t in cpu.trials} == {
+        (20_000, 5_000, 100)
+    }
+    bench = {t.id: t.config for t in load_sweep(REPO / "sweeps/benchmark.yaml", "cpu").trials}
+    base = {t.id.split("/", 1)[1]: t.config for t in cpu.trials if t.config.label == "momba-cpu"}
+    for t in cpu.trials:
+        ref = base[t.id.split("/", 1)[1]]
+        if t.config.label == "momba-cpu":
+            assert t.config.digest() == bench[t.id].digest(), t.id
+            continue
+        mine, theirs = flat_fields(t.config.to_dict()), flat_fields(ref.to_dict())
+        changed = {k: v for k, v in mine.items() if k != "label" and theirs[k] != v}
+        assert changed == {"agent.utd": int(t.config.label.rsplit("-", 1)[1])}, t.id

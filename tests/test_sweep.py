@@ -248,6 +248,15 @@ def test_cpu_screen_sweep_shares_cpu_time_trials():
     assert len(shared) == 4 and all(t.config == cpu_time[t.id] for t in shared)
 
 
+def changes_from_base(sweep, trial, base_label: str = "momba-cpu") -> dict:
+    """The config fields (but its label) in which ``trial`` differs from the base's trial on
+    the same task and seed of ``sweep``, with ``trial``'s values."""
+    cell = trial.id.split("/", 1)[1]
+    (base,) = [t for t in sweep.trials if t.id == f"{base_label}/{cell}"]
+    mine, ref = flat_fields(trial.config.to_dict()), flat_fields(base.config.to_dict())
+    return {k: v for k, v in mine.items() if k != "label" and ref[k] != v}
+
+
 #: What each cell of sweeps/ablations.yaml changes in momba-cpu, and nothing else.
 ABLATION_CHANGES = {
     "momba-cpu": {},
@@ -301,14 +310,8 @@ def test_ablations_sweep_cells_scale_and_order():
     assert order[24] == (1, "momba/Walker2d-v4", "momba-cpu")
     # every cell is momba-cpu with exactly what its label says changed, at both scales
     for sweep in (full, cpu):
-        base = {
-            t.id.split("/", 1)[1]: t.config for t in sweep.trials if t.config.label == labels[0]
-        }
         for t in sweep.trials:
-            mine = flat_fields(t.config.to_dict())
-            ref = flat_fields(base[t.id.split("/", 1)[1]].to_dict())
-            changed = {k: v for k, v in mine.items() if k != "label" and ref[k] != v}
-            assert changed == ABLATION_CHANGES[t.config.label], t.id
+            assert changes_from_base(sweep, t) == ABLATION_CHANGES[t.config.label], t.id
 
 
 def test_ablations_base_is_the_benchmark_s_momba_cpu():
@@ -834,22 +837,25 @@ def test_chunked_trial_is_resumed_per_seed_after_its_worker_dies(ray_session, tm
         assert_same_run(root / o.trial.id, tmp_path / "reference" / o.trial.id)
 
 
+#: What each cell of sweeps/ablations_utd.yaml changes in momba-cpu, and nothing else.
+UTD_CHANGES = {
+    "momba-cpu": {},
+    "momba-cpu-utd-2": {"agent.utd": 2},
+    "momba-cpu-utd-4": {"agent.utd": 4},
+}
+
+
 def test_ablations_utd_sweep_cells_share_the_base_and_change_only_utd():
     """UTD 1/2/4 on momba-cpu: the base is the benchmark's trial, each cell changes agent.utd."""
     cpu = load_sweep(REPO / "sweeps/ablations_utd.yaml", scale="cpu")
-    assert cpu.labels == ["momba-cpu", "momba-cpu-utd-2", "momba-cpu-utd-4"]
+    assert cpu.labels == list(UTD_CHANGES)
     assert cpu.envs == ["momba/Walker2d-v4", "momba/Ant-v4"] and cpu.seeds == [0, 1, 2]
     assert len(cpu.trials) == 18 and cpu.root == Path("runs/ablations_utd-cpu")
     assert {(t.config.steps, t.config.eval_every, t.config.eval_prefs) for t in cpu.trials} == {
         (20_000, 5_000, 100)
     }
     bench = {t.id: t.config for t in load_sweep(REPO / "sweeps/benchmark.yaml", "cpu").trials}
-    base = {t.id.split("/", 1)[1]: t.config for t in cpu.trials if t.config.label == "momba-cpu"}
     for t in cpu.trials:
-        ref = base[t.id.split("/", 1)[1]]
+        assert changes_from_base(cpu, t) == UTD_CHANGES[t.config.label], t.id
         if t.config.label == "momba-cpu":
             assert t.config.digest() == bench[t.id].digest(), t.id
-            continue
-        mine, theirs = flat_fields(t.config.to_dict()), flat_fields(ref.to_dict())
-        changed = {k: v for k, v in mine.items() if k != "label" and theirs[k] != v}
-        assert changed == {"agent.utd": int(t.config.label.rsplit("-", 1)[1])}, t.id

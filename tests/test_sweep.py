@@ -314,9 +314,10 @@ def test_ablations_sweep_cells_scale_and_order():
             assert changes_from_base(sweep, t) == ABLATION_CHANGES[t.config.label], t.id
 
 
-def test_ablations_base_is_the_benchmark_s_momba_cpu():
+@pytest.mark.parametrize("sweep_file", ["ablations.yaml", "ablations_utd.yaml"])
+def test_ablations_base_is_the_benchmark_s_momba_cpu(sweep_file):
     """The base cell's trials are the benchmark's: same ids, identical configs, shareable."""
-    cpu = load_sweep(REPO / "sweeps/ablations.yaml", scale="cpu")
+    cpu = load_sweep(REPO / "sweeps" / sweep_file, scale="cpu")
     bench = {t.id: t.config for t in load_sweep(REPO / "sweeps/benchmark.yaml", "cpu").trials}
     base = [t for t in cpu.trials if t.config.label == "momba-cpu"]
     assert len(base) == 6
@@ -846,7 +847,7 @@ UTD_CHANGES = {
 
 
 def test_ablations_utd_sweep_cells_share_the_base_and_change_only_utd():
-    """UTD 1/2/4 on momba-cpu: the base is the benchmark's trial, each cell changes agent.utd."""
+    """UTD 1/2/4 on momba-cpu: each cell changes only agent.utd, at the base's evaluation."""
     cpu = load_sweep(REPO / "sweeps/ablations_utd.yaml", scale="cpu")
     assert cpu.labels == list(UTD_CHANGES)
     assert cpu.envs == ["momba/Walker2d-v4", "momba/Ant-v4"] and cpu.seeds == [0, 1, 2]
@@ -854,8 +855,6 @@ def test_ablations_utd_sweep_cells_share_the_base_and_change_only_utd():
     assert {(t.config.steps, t.config.eval_every, t.config.eval_prefs) for t in cpu.trials} == {
         (20_000, 5_000, 100)
     }
-    bench = {t.id: t.config for t in load_sweep(REPO / "sweeps/benchmark.yaml", "cpu").trials}
+    # that the base is the benchmark's trial: test_ablations_base_is_the_benchmark_s_momba_cpu
     for t in cpu.trials:
         assert changes_from_base(cpu, t) == UTD_CHANGES[t.config.label], t.id
-        if t.config.label == "momba-cpu":
-            assert t.config.digest() == bench[t.id].digest(), t.id

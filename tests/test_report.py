@@ -550,6 +550,28 @@ def test_probability_of_improvement_by_hand():
         stats.probability_of_improvement(np.ones((2, 2)), np.ones((2, 3)), reps=REPS)
 
 
+def test_pairwise_improvement_is_rliable_s_on_every_column_with_ties():
+    _, metrics = stats.import_rliable()
+    rng = np.random.default_rng(7)
+    x = rng.integers(0, 4, size=(5, 6)).astype(float)  # few values: many ties
+    y = rng.integers(0, 4, size=(3, 6)).astype(float)
+    y[:, 2] = x[:3, 2]  # a column shared in part
+    want = [metrics.probability_of_improvement(x[:, [t]], y[:, [t]]) for t in range(6)]
+    assert stats.pairwise_improvement(x, y).tolist() == want  # exactly, not approximately
+    same = x[:3]
+    assert stats.pairwise_improvement(same, same).tolist() == [0.5] * 6  # rliable's equal case
+    # and the bootstrap of the counted statistic is the bootstrap of rliable's, draw for draw
+    per_task, agg = stats.probability_of_improvement(x, y, reps=REPS, seed=4)
+
+    def rliable_per_task(a, b):
+        values = [metrics.probability_of_improvement(a[:, [t]], b[:, [t]]) for t in range(6)]
+        return np.array([*values, np.mean(values)])
+
+    point, low, high = stats.bootstrap([x, y], rliable_per_task, reps=REPS, seed=4)
+    got = [(e.point, e.low, e.high) for e in [*per_task, agg]]
+    assert got == list(zip(point, low, high, strict=True))
+
+
 def test_mean_ci_and_profiles_match_rliable():
     rly, _ = stats.import_rliable()
     scores = np.array([[1.0, 10.0], [2.0, 20.0], [6.0, 30.0]])
@@ -562,7 +584,8 @@ def test_mean_ci_and_profiles_match_rliable():
     assert frac == pytest.approx([1.0, 2 / 3, 1 / 3])  # fraction of scores above each tau
     np.random.seed(2)
     _, bands = rly.create_performance_profile({"a": scores[:, :1]}, taus, reps=REPS)
-    assert (low, high) == (pytest.approx(bands["a"][0]), pytest.approx(bands["a"][1]))
+    np.testing.assert_array_equal(low, bands["a"][0])  # rliable's own profile, draw for draw
+    np.testing.assert_array_equal(high, bands["a"][1])
 
 
 #: The benchmark fixture's HV slope per step: HV(seed, step) = (1 + seed) * SLOPE * step.

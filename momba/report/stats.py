@@ -54,6 +54,7 @@ __all__ = [
     "label_order",
     "mean_ci",
     "normalise",
+    "pairwise_improvement",
     "performance_profiles",
     "probability_of_improvement",
     "shapley_values",
@@ -282,6 +283,24 @@ def mean_ci(
     ]
 
 
+def pairwise_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """P(X > Y) of each task column: the fraction of (x, y) run pairs with x > y, ties 1/2.
+
+    Equal to rliable's ``metrics.probability_of_improvement`` on each column alone (the
+    Mann-Whitney U over ``num_runs_x * num_runs_y``; 1/2 where the columns are equal), and
+    exact: the counts are multiples of 1/2, so both divide the same number.
+
+    Args:
+        x: ``(num_runs_x, num_tasks)`` scores.
+        y: ``(num_runs_y, num_tasks)`` scores, the same tasks in the same columns.
+
+    Returns:
+        ``(num_tasks,)`` probabilities in [0, 1].
+    """
+    a, b = x[:, None, :], y[None, :, :]
+    return ((a > b) + 0.5 * (a == b)).mean(axis=(0, 1))
+
+
 def probability_of_improvement(
     x: np.ndarray, y: np.ndarray, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
 ) -> tuple[list[Estimate], Estimate]:
@@ -289,11 +308,12 @@ def probability_of_improvement(
 
     Per task it is rliable's ``metrics.probability_of_improvement`` on that task's column:
     the Mann-Whitney U of X over Y divided by ``num_runs_x * num_runs_y``, i.e. the fraction
-    of (x, y) seed pairs with x > y, ties counting 1/2. The aggregate is the mean over tasks
-    (rliable's definition of the same function on the whole matrices; computed from the
-    per-task values, so each replication calls rliable once per task, not twice). The runs
-    of X and of Y are resampled independently within each task (rliable's
-    ``get_interval_estimates`` on the pair), as in rliable's own notebooks.
+    of (x, y) seed pairs with x > y, ties counting 1/2 (:func:`pairwise_improvement`, the
+    same numbers, counted for every task at once instead of one scipy call per task and
+    replication, which took most of a report's time). The aggregate is the mean over tasks
+    (rliable's definition on the whole matrices). The runs of X and of Y are resampled
+    independently within each task (rliable's ``get_interval_estimates`` on the pair), as
+    in rliable's own notebooks.
 
     Args:
         x: ``(num_runs_x, num_tasks)`` scores of the variant.
@@ -311,12 +331,9 @@ def probability_of_improvement(
             f"scores of shapes {x.shape} and {y.shape} are invalid; allowed: the same "
             "number of task columns"
         )
-    _, metrics = import_rliable()
 
     def per_task(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        values = [
-            metrics.probability_of_improvement(a[:, [t]], b[:, [t]]) for t in range(a.shape[1])
-        ]
+        values = pairwise_improvement(a, b)
         return np.array([*values, np.mean(values)], dtype=np.float64)
 
     point, low, high = bootstrap([x, y], per_task, reps=reps, seed=seed)
@@ -336,6 +353,8 @@ def performance_profiles(
 
     rliable's ``library.create_performance_profile``: for each threshold tau, the fraction
     of all (run, task) scores above tau, the band from the stratified bootstrap of runs.
+    The fraction is rliable's own score distribution counted for every tau at once
+    (:func:`_score_distribution`), not one ``np.vectorize`` call per tau and replication.
 
     Args:
         scores: ``{label: (num_runs, num_tasks) normalised scores}``.
@@ -353,6 +372,7 @@ def performance_profiles(
         profiles, bands = library.create_performance_profile(
             matrices,
             np.asarray(taus, dtype=np.float64),
+            custom_profile_func=_score_distribution,
             method=METHOD,
             reps=int(reps),
             confidence_interval_size=CONFIDENCE,
@@ -365,6 +385,14 @@ def performance_profiles(
         )
         for label in matrices
     }
+
+
+def _score_distribution(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """``(K,)``: for each tau, the fraction of all ``scores`` above it.
+
+    rliable's ``library.run_score_deviation`` at each of the ``(K,)`` ``taus``.
+    """
+    return (np.asarray(scores).reshape(-1, 1) > taus).mean(axis=0)
 
 
 def columnwise_iqm_ci_by(

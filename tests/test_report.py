@@ -194,6 +194,8 @@ def test_report_files(report):
     for name in ("norm_ablation", "shapley", "critic_size", "ablation_cells", "critic_type"):
         assert _csv(out / "tables" / f"{name}.csv"), name
     stems = ["aggregate", "norm_shapley", "critic_size", "ablation_cells", "critic_type"]
+    # simba-w64, the one variant on both tasks, is finished: its profile against momba is drawn
+    stems.append("performance_profiles")
     for env in (ENV_A, ENV_B):
         slug = env.replace("/", "_")
         stems += [f"curves_{slug}", f"fronts_{slug}"]
@@ -205,6 +207,8 @@ def test_report_files(report):
     assert sorted(p.stem for p in (out / "figures").glob("*.png")) == sorted(stems)
     record = json.loads((out / "report.json").read_text())
     assert record["bootstrap"]["reps"] == REPS
+    assert record["benchmark"]["finished"] == ["simba-w64"]
+    assert record["benchmark"]["counted"] == [ENV_A, ENV_B]
     for heading in (
         "## Aggregate",
         "## Final scores per task",
@@ -647,7 +651,9 @@ def test_benchmark_tables_by_hand(bench_root):
     b = analysis.benchmark
     assert b.curves == {"capql-mb": "capql-mb-60k"}  # the naming convention: LABEL-<N>k
     assert b.compare == ("momba-fast", "momba-cpu") and b.required_seeds == 3  # preset order
-    assert b.counted == (ENV_A,)  # ENV_B: momba-fast has 2 of the 3 seeds
+    # ENV_B: momba-fast has 2 of the 3 seeds, so it is unfinished: it waits, and both tasks
+    # count for the finished momba-cpu (docs/protocol.md v1.5)
+    assert b.members == ("momba-cpu",) and b.counted == (ENV_A, ENV_B)
     assert b.steps == {ENV_A: 20000, ENV_B: 20000}
     assert {lab for _, lab in b.scores} == {"capql-mb", "momba-cpu", "momba-fast"}  # no 60k
     assert "capql-mb-60k" not in {r.label for r in analysis.aggregate["hv"]}
@@ -658,9 +664,9 @@ def test_benchmark_tables_by_hand(bench_root):
     # P(cpu > capql-mb): 60k beats 20k and 40k, ties 60k (1/2); 120k and 180k beat all: 8.5/9
     imp = b.improvement["momba-cpu"]
     assert imp.per_task[ENV_A].point == pytest.approx(8.5 / 9)
-    assert imp.aggregate.point == pytest.approx(8.5 / 9)  # one counted task
-    # momba-fast 40k, 80k, 120k: 40k beats 20k, ties 40k, loses to 60k (1.5); 80k, 120k: 3 each
-    assert b.improvement["momba-fast"].per_task[ENV_A].point == pytest.approx(7.5 / 9)
+    assert imp.aggregate.point == pytest.approx(8.5 / 9)  # the same on both counted tasks
+    assert "momba-fast" not in b.improvement and "momba-fast" not in b.iqm  # it waits
+    assert b.scores[(ENV_A, "momba-fast")].hv_ratio == pytest.approx(2.0)  # still shown
     # normalised HV of momba-cpu: (1, 2, 3) * 60k / 40k; IQM of 3 trims nothing
     assert b.normalised("momba-cpu")[:, 0] == pytest.approx([1.5, 3.0, 4.5])
     assert b.iqm["momba-cpu"].point == pytest.approx(3.0)
@@ -693,12 +699,31 @@ def test_benchmark_tables_by_hand(bench_root):
     assert b.equal_counted == (ENV_A,)
 
     verdicts = {(c.number, c.label): c for c in b.claims}
-    # one of two tasks counted, no more than 2 against: not yet decidable
-    assert verdicts[(1, "momba-cpu")].verdict == "not yet decidable"
-    assert "1 of 2 tasks counted (n = 3)" in verdicts[(1, "momba-cpu")].reason
+    # both tasks counted for momba-cpu; momba-fast waits
+    assert "2 of 2 tasks counted (n = 3)" in verdicts[(1, "momba-cpu")].reason
+    assert verdicts[(1, "momba-fast")].verdict == "not yet decidable"
+    assert verdicts[(1, "momba-fast")].reason == "unfinished: 3 seeds on 1 of 2 tasks; it waits"
     # claim 2: ENV_B has no throughput, so 1 of 2 tasks count; momba-cpu above on it
     assert verdicts[(2, "momba-cpu")].verdict == "not yet decidable"
     assert "below on 0" in verdicts[(2, "momba-cpu")].reason
+
+
+def test_a_finished_variant_counts_again_where_it_was_waiting(bench_root, tmp_path):
+    """momba-fast's missing seed 2 on ENV_B added: every variant finished, both tasks count."""
+    import shutil
+
+    root = tmp_path / "root"
+    shutil.copytree(bench_root, root)
+    _bench_run(root, ENV_B, "momba-fast", 2, 20000)
+    analysis = analyse(collect(root), reference="capql-mb", reps=REPS)
+    b = analysis.benchmark
+    assert b.members == ("momba-fast", "momba-cpu") and b.counted == (ENV_A, ENV_B)
+    assert not any("unfinished" in n for n in analysis.notes)
+    # momba-fast 40k, 80k, 120k: 40k beats 20k, ties 40k, loses to 60k (1.5); 80k, 120k: 3 each
+    imp = b.improvement["momba-fast"]
+    assert imp.per_task[ENV_A].point == pytest.approx(7.5 / 9)
+    assert imp.aggregate.point == pytest.approx(7.5 / 9)  # the same on ENV_B
+    assert b.iqm["momba-fast"].point == pytest.approx(2.0)  # (1, 2, 3) x 40k / 40k, twice
 
 
 def test_claim_2_counts_a_task_whose_third_method_lacks_a_seed(bench_root, tmp_path):
@@ -740,6 +765,7 @@ def test_claims_decision_rules():
             all_tasks=tasks,
             counted=tasks[:counted],
             improvement={"x": imp},
+            members=("x",),
         )
 
     def verdict(*args, **kwargs) -> str:
@@ -783,7 +809,9 @@ def test_benchmark_section_cli_and_splice(bench_root, tmp_path):
     here = cpu_text(cpu_info())  # the synthetic runs' provenance: this machine
     assert fast["sweep_flag"] == f"trials on {here}, throughput on Test CPU, 2 cores, AVX2"
     section = "\n".join(marked(doc, command))
-    assert "1 of 2 task(s) count" in section and "24,000 → 20,000 ◦" in section
+    # both tasks count: momba-fast, short of a seed on the other, is unfinished and waits
+    assert "2 of 2 task(s) count" in section and "24,000 → 20,000 ◦" in section
+    assert "(`momba-cpu`; unfinished, it waits: `momba-fast`)" in section
     assert "| momba/Hopper-v4 | 20,000 | `capql-mb` (capql-mb-60k) | 3 |" in section
     assert "performance_profiles.png" not in section  # the doc has no figures beside it
     assert "### momba/Hopper-v4" in section  # then the per-step tables
@@ -915,7 +943,9 @@ def test_plan_sets_the_tasks_and_seeds_a_claim_needs(bench_root, tmp_path):
     b = analyse(
         collect(bench_root), reference="capql-mb", reps=REPS, plan=plan, required_seeds=3
     ).benchmark
-    assert b.counted == (ENV_A,) and "1 of 3 planned tasks counted (n = 3)" in b.claims[0].reason
+    assert b.counted == (ENV_A, ENV_B)  # momba-fast, short of seed 2 on ENV_B, waits
+    assert b.claims[0].reason == "unfinished: 3 seeds on 1 of 3 planned tasks; it waits"
+    assert "2 of 3 planned tasks counted (n = 3)" in b.claims[1].reason
     with pytest.raises(ValueError, match="--plan plans no trial labelled 'momba-fast'"):
         analyse(collect(bench_root), reference="momba-fast", reps=REPS, plan=plan)
     # a scale that plans other cells (sweeps/ablations.yaml: cpu runs 2 of its 7 tasks)

@@ -11,9 +11,13 @@ Computed from a :class:`momba.report.collect.Collection` (every number from the 
 * **Per task**, each variant's mean over its seeds of HV and EUM with a 95% percentile
   bootstrap CI over seeds (:func:`momba.report.stats.mean_ci`), and its mean HV over the
   reference's.
-* **Counted tasks.** A task counts for the aggregates and the claims when the reference and
-  every compared variant have the same ``required_seeds`` seeds there (default: the most
-  seeds the reference has on any task); the aggregates say over how many tasks they are.
+* **Counted tasks.** A compared variant is *finished* when it has ``required_seeds`` seeds
+  (default: the most seeds the reference has on any task) in common with the reference on
+  every task where the reference has them; an unfinished one (a preset run only where time
+  allows, or a trial that failed) is shown per task but waits: it neither enters the
+  aggregates nor stops the others' tasks from counting (docs/protocol.md v1.5). A task
+  counts for the aggregates and the claims when the reference and every finished variant
+  have the same ``required_seeds`` seeds there; the aggregates say over how many tasks.
 * **Across counted tasks**, each variant's normalised scores (a seed's HV over the
   reference's mean HV on the task, same step, same seeds) give the IQM with a stratified
   bootstrap CI and the performance profiles (rliable); the probability of improvement of
@@ -42,6 +46,7 @@ import numpy as np
 
 from momba.report import stats
 from momba.report.collect import Collection, Group
+from momba.report.counting import counted_tasks, finished_variants
 from momba.report.protocol import (
     DEFAULT_PACE,
     EQUAL_TIME_STEPS,
@@ -148,7 +153,7 @@ class Benchmark:
         reference: the reference variant.
         compare: the variants compared with it (no curve variant).
         curves: ``{label: curve label}`` (:func:`curve_map`).
-        required_seeds: seeds a task needs from the reference and every compared variant.
+        required_seeds: seeds a task needs from the reference and every finished variant.
         pace: the pace-setter of the equal-time table.
         all_tasks: every task with a run under the root (finished or not).
         steps: ``{env_id: the reference step}``.
@@ -157,7 +162,7 @@ class Benchmark:
         seeds: ``{env_id: the seeds used there}`` for the counted tasks.
         cpus: ``{env_id: the CPUs (cpu_text) of the runs read there}``.
         iqm: ``{label: Estimate}``, IQM of normalised HV over counted tasks × seeds.
-        improvement: ``{label: Improvement}`` for every compared variant.
+        improvement: ``{label: Improvement}`` for every finished compared variant.
         taus: ``(K,)`` thresholds of the performance profiles (normalised HV), log-spaced
             from below the smallest positive score to above the largest.
         profiles: ``{label: (fraction, low, high)}``, each ``(K,)``.
@@ -167,6 +172,7 @@ class Benchmark:
         claims: the digest.
         notes: what was left out and why.
         planned: whether ``all_tasks`` and ``required_seeds`` come from a sweep file.
+        members: the finished compared variants: those the counting and aggregates use.
     """
 
     reference: str
@@ -195,6 +201,7 @@ class Benchmark:
     planned_seeds: dict[str, int] = dataclasses.field(default_factory=dict)
     #: ``{env_id: TaskLoad}``: what ``ROOT/cpu_load.csv`` says of the task's runs read.
     loads: dict[str, TaskLoad] = dataclasses.field(default_factory=dict)
+    members: tuple[str, ...] = ()
 
     def normalised(self, label: str) -> np.ndarray:
         """``(required_seeds, len(counted))`` normalised HV of ``label`` on the counted tasks."""
@@ -307,42 +314,9 @@ def _planned(
     return tuple(planned_tasks), required_seeds
 
 
-def _counted(
-    scores: dict[tuple[str, str], TaskScore],
-    all_tasks: Sequence[str],
-    members: Sequence[str],
-    required_seeds: int,
-    notes: list[str],
-) -> dict[str, tuple[int, ...]]:
-    """``{counted task: its seeds}``, in ``all_tasks``' order.
-
-    A task counts where every member has ``required_seeds`` common seeds and the reference
-    (``members[0]``) a mean HV > 0 on them.
-    """
-    used_seeds = {}
-    for env in all_tasks:
-        found = [scores.get((env, lab)) for lab in members]
-        if any(m is None for m in found):
-            continue
-        common = sorted(set.intersection(*(set(m.seeds) for m in found)))
-        if len(common) < required_seeds:
-            continue
-        seeds = tuple(common[:required_seeds])
-        ref = found[0]
-        ref_mean = float(np.mean([h for s, h in zip(ref.seeds, ref.hv, strict=True) if s in seeds]))
-        if not ref_mean > 0:
-            notes.append(
-                f"{env}: {members[0]}'s mean HV at {ref.step} steps is {ref_mean:.4g}, not > 0; "
-                "the task cannot be normalised and does not count"
-            )
-            continue
-        used_seeds[env] = seeds
-    return used_seeds
-
-
 def _aggregates(bench: Benchmark, reps: int, seed: int) -> None:
     """Fill the IQMs, the probabilities of improvement and the profiles over counted tasks."""
-    counted, reference, compare = bench.counted, bench.reference, bench.compare
+    counted, reference, compare = bench.counted, bench.reference, bench.members
     matrices = {lab: bench.normalised(lab) for lab in (reference, *compare)}
     bench.iqm = {lab: stats.iqm_ci(m, reps, seed) for lab, m in matrices.items()}
     ref_hv = np.stack([bench._at_seeds(env, reference) for env in counted], axis=1)
@@ -389,15 +363,13 @@ def benchmark(
         required_seeds: seeds a task needs (default: the most the reference has on a task).
         throughput: the throughput file for the equal-time table, or ``None``.
         pace: the pace-setter of the equal-time table.
-        plan: what a sweep file plans (:func:`read_plan`, ``--plan``): "every task" is then
-            every task it plans for the reference (or with runs), a task needs every seed it
-            plans for the reference; without it, the tasks and most seeds found so far.
+        plan: what a sweep file plans (:func:`read_plan`, ``--plan``): its tasks and seeds
+            for the reference are then every task and seed; without it, those found so far.
         reps: bootstrap replications.
         seed: bootstrap seed.
 
     Raises:
-        ValueError: one line, for a bad ``compare`` (no runs, or a curve), ``plan`` or
-            ``required_seeds``.
+        ValueError: one line, for a bad ``compare``, ``plan`` or ``required_seeds``.
     """
     notes: list[str] = []
     curves = curve_map(collection, curve_of)
@@ -411,7 +383,8 @@ def benchmark(
     compare = _compared(collection, scores, reference, compare, curve_labels)
     planned_tasks, required_seeds = _planned(plan, reference, required_seeds, scores)
     all_tasks = tuple(sorted({r.env_id for r in collection.runs} | set(planned_tasks)))
-    used_seeds = _counted(scores, all_tasks, (reference, *compare), required_seeds, notes)
+    members = finished_variants(scores, all_tasks, reference, compare, required_seeds, notes)
+    used_seeds = counted_tasks(scores, all_tasks, (reference, *members), required_seeds, notes)
     read = {reference, *compare, *(curves.get(lab, lab) for lab in (reference, *compare))}
     cpus = {env: task_cpus(collection, env, read) for env in all_tasks}
     bench = Benchmark(
@@ -438,6 +411,7 @@ def benchmark(
         plan is not None,
         {label: len(seeds) for label, (_, seeds) in (plan or {}).items()},
         task_loads(collection, all_tasks, read),
+        members,
     )
     if used_seeds:
         _aggregates(bench, reps, seed)

@@ -84,7 +84,7 @@ REPORT_FLAGS: tuple[Flag, ...] = (
     ),
     Flag(
         "--require-seeds",
-        "seeds a task needs from the reference and every compared variant to count "
+        "seeds a task needs from the reference and every finished compared variant to count "
         "(default: the most seeds the reference has on a task)",
         type=int,
         metavar="N",

@@ -211,6 +211,7 @@ def _bench_settings(analysis: Analysis) -> dict[str, Any]:
     tp = b.throughput
     return {
         "compare": list(b.compare),
+        "finished": list(b.members),
         "curves": b.curves,
         "required_seeds": b.required_seeds,
         "pace": b.pace,

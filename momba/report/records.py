@@ -332,7 +332,7 @@ def _bench_task_records(b: Benchmark) -> list[dict[str, Any]]:
                     "step": s.step,
                     "num_seeds": len(s.seeds),
                     "seeds": " ".join(map(str, s.seeds)),
-                    "counted": env in b.counted,
+                    "counted": env in b.counted and label in (b.reference, *b.members),
                     "hv_mean": s.hv_mean.point,
                     "hv_ci_low": s.hv_mean.low,
                     "hv_ci_high": s.hv_mean.high,

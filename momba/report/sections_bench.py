@@ -40,14 +40,18 @@ def benchmark_markdown(
     md = ["## Benchmark (docs/protocol.md §4–§6)", ""]
     if b is None or not b.steps:
         return md + [f"*No finished run of `{ref}`.*", ""]
-    compared = ", ".join(f"`{lab}`" for lab in b.compare) or "none"
+    compared = ", ".join(f"`{lab}`" for lab in b.members) or "none"
+    waiting = [lab for lab in b.compare if lab not in b.members]
+    if waiting:
+        compared += "; unfinished, it waits: " + ", ".join(f"`{lab}`" for lab in waiting)
     curves = "; ".join(f"`{c}` is `{o}`'s curve" for o, c in sorted(b.curves.items()))
     steps = sorted(set(b.steps.values()))
     step_text = ", ".join(f"{s:,}" for s in steps)
     md += [
         f"Every variant is read at `{ref}`'s last evaluation on each task ({step_text} steps): "
         "its evaluation at that step, never a value between two. A task counts when "
-        f"`{ref}` and every compared variant ({compared}) have the same {b.required_seeds} "
+        f"`{ref}` and every finished compared variant ({compared}) have the same "
+        f"{b.required_seeds} "
         f"seed(s) there: {len(b.counted)} of {len(b.all_tasks)} "
         + ("planned " if b.planned else "")
         + "task(s) count"

@@ -277,8 +277,9 @@ def claims(bench: Benchmark) -> list[Claim]:
     reference's; fails with more than :data:`MAX_TASKS_AGAINST` tasks below, holds when every
     task counts and at most that many are below.
 
-    With one seed per task (``required_seeds`` 1) claim 1 is ``not decidable``: a resampled
-    seed is the seed itself, so its interval is a point.
+    An unfinished variant (not in :attr:`Benchmark.members`) waits: its claim 1 is not yet
+    decidable. With one seed per task (``required_seeds`` 1) claim 1 is ``not decidable``: a
+    resampled seed is the seed itself, so its interval is a point.
     """
     total = len(bench.all_tasks)
     of = f"of {total} planned tasks" if bench.planned else f"of {total} tasks"
@@ -287,6 +288,15 @@ def claims(bench: Benchmark) -> list[Claim]:
         imp = bench.improvement.get(label)
         k = len(bench.counted)
         missing = total - k
+        if label not in bench.members:
+            have = sum(
+                len(s.seeds) >= bench.required_seeds
+                for (_, lab), s in bench.scores.items()
+                if lab == label
+            )
+            reason = f"unfinished: {bench.required_seeds} seeds on {have} {of}; it waits"
+            out.append(Claim(1, label, "not yet decidable", reason))
+            continue
         if imp is None:
             out.append(Claim(1, label, "not yet decidable", f"0 {of} counted"))
             continue
